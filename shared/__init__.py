@@ -1,0 +1,1 @@
+"""Cross-stage code: the pipeline engine, artifact IO, typed configs and the G1 description."""

@@ -1,0 +1,45 @@
+"""The policy observation o_t (paper Eq. 1) and its scales/noise: shared by
+train (the env builds it) and deploy (the robot PC rebuilds it from LowState).
+
+o_t = [base ang vel 3, projected gravity 3, velocity command 3,
+       joint pos 29 (relative to default), joint vel 29, last action 29]   (96)
+"""
+
+from __future__ import annotations
+
+NUM_JOINTS = 29
+HISTORY = 8
+"""Frames in the policy history o_{t-7..t}, oldest first."""
+
+LAYOUT: tuple[tuple[str, int], ...] = (
+    ("base_ang_vel", 3),
+    ("projected_gravity", 3),
+    ("velocity_command", 3),
+    ("joint_pos", NUM_JOINTS),
+    ("joint_vel", NUM_JOINTS),
+    ("last_action", NUM_JOINTS),
+)
+"""(name, width) of each slice of o_t, in order."""
+
+OBS_DIM = sum(w for _, w in LAYOUT)
+"""96."""
+
+SCALES: dict[str, float] = {"base_ang_vel": 0.25, "projected_gravity": 1.0, "velocity_command": 1.0,
+                            "joint_pos": 1.0, "joint_vel": 0.05, "last_action": 1.0}
+"""Multiplier applied to each part (FACTS §2)."""
+
+NOISE: dict[str, float] = {"base_ang_vel": 0.2, "projected_gravity": 0.05, "velocity_command": 0.0,
+                           "joint_pos": 0.01, "joint_vel": 0.5, "last_action": 0.0}
+"""Half-width of the uniform noise added to each part before scaling (FACTS §2)."""
+
+
+def _slices() -> dict[str, slice]:
+    out, start = {}, 0
+    for name, width in LAYOUT:
+        out[name] = slice(start, start + width)
+        start += width
+    return out
+
+
+SLICES: dict[str, slice] = _slices()
+"""name -> slice of o_t."""
