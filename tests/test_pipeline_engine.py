@@ -110,6 +110,22 @@ def test_code_change_triggers_rerun(repo: Path) -> None:
     assert ran(pipeline(repo, "run")) == ["beta"]
 
 
+def test_imported_library_module_is_part_of_the_code_hash(repo: Path) -> None:
+    pipeline(repo, "run")
+    lock = json.loads((repo / "pipeline.lock").read_text())["stages"]
+    assert "fxlib/arith.py" in lock["beta"]["code"]["files"]
+    assert "fxlib/arith.py" not in lock["alpha"]["code"]["files"]
+    (repo / "fxlib/unused.py").write_text("X = 1\n")
+    assert all(s["state"] == "up-to-date" for s in status(repo).values())
+    arith = repo / "fxlib/arith.py"
+    arith.write_text(arith.read_text().replace("+ offset", "+ offset + 1"))
+    st = status(repo)
+    assert st["alpha"]["state"] == "up-to-date"
+    assert st["beta"]["reasons"] == ["code changed: fxlib/arith.py"]
+    assert ran(pipeline(repo, "run")) == ["beta", "gamma"]
+    assert (repo / "artifacts/gamma/report.txt").read_text() == "7.0 hello\n"
+
+
 def test_force(repo: Path) -> None:
     pipeline(repo, "run")
     assert ran(pipeline(repo, "run", "--force", "beta")) == ["beta", "gamma"]

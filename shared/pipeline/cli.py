@@ -76,10 +76,15 @@ def run_cmd(ctx: click.Context, stages: tuple[str, ...], to: str | None, force: 
                     inner[key] = bar.add_task(f"  {stage}: {ev.get('desc', '')}", total=ev.get("total"))
                 bar.update(inner[key], completed=ev.get("completed", 0), total=ev.get("total"))
 
+            overall: list[int] = []
+
             def on_stage(stage: str, i: int, n: int) -> None:
                 for t in list(inner.values()):
                     bar.remove_task(t)
                 inner.clear()
+                if not overall:
+                    overall.append(bar.add_task("stages", total=n))
+                bar.update(overall[0], completed=i, description=f"stage {stage} ({i + 1}/{n})")
 
             ran = runner.run(spec, list(stages), to, force, profile, overrides, dry_run=dry_run,
                              report=lambda m: bar.console.print(m, highlight=False),
