@@ -8,7 +8,8 @@ from pathlib import Path
 
 import click
 
-from shared.pipeline import runner, spec as spec_mod
+from shared.pipeline import runner
+from shared.pipeline import spec as spec_mod
 from shared.pipeline.status import MISSING, STALE, UP_TO_DATE, StatusChecker
 
 _STATE_STYLE = {UP_TO_DATE: "green", STALE: "yellow", MISSING: "red"}
@@ -130,7 +131,7 @@ def dag_cmd(ctx: click.Context, mermaid: bool) -> None:
         return
     if mermaid:
         click.echo("flowchart TD")
-        for name, st in spec.stages.items():
+        for name in spec.stages:
             click.echo(f"    {name}[{name}]")
         for name, st in spec.stages.items():
             for up in st.upstream:
