@@ -402,3 +402,70 @@ def test_bad_input_writes_nothing(tmp_path):
     with pytest.raises(SystemExit) as exc:
         main(["--out", str(out), "--set", "stairs.tread=0.1"])
     assert exc.value.code == 2 and not out.exists()
+
+
+# ---------------------------------------------------------------- MuJoCo
+
+SMOKE_PARAMS = {
+    "num_rows": 2, "tile_size": 4.0, "border_width": 1.0,
+    "platforms": {"platform": 1.0, "tread": 0.5}, "gaps": {"platform": 1.0},
+    "boxes": {"size": [0.4, 0.8], "count": 8}, "obstacles": {"count": 25},
+}
+"""The smoke profile's params: 2 rows of 4 m tiles, every type."""
+
+
+def test_hfield_in_mujoco_with_g1_standing_on_a_spawn(tmp_path):
+    import mujoco
+
+    from shared.g1 import DEFAULT_BASE_HEIGHT, build_mujoco_model
+    from shared.g1.names import FOOT_SITES, KEYFRAME, TERRAIN_GEOM
+
+    out = _bake_to(tmp_path / "smoke", SMOKE_PARAMS)
+    hf = Heightfield.load(out / "terrain.npz")
+    tiles = pq.read_table(out / "tiles.parquet").to_pylist()
+    assert len(tiles) == 18
+    model = build_mujoco_model(terrain=hf)
+    hid = model.hfield(TERRAIN_GEOM).id
+    assert (model.hfield_nrow[hid], model.hfield_ncol[hid]) == hf.shape
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+
+    def ground_z(x: float, y: float) -> float:
+        geomid = np.zeros(1, np.int32)
+        dist = mujoco.mj_ray(model, data, np.array([x, y, 5.0]), np.array([0.0, 0.0, -1.0]),
+                             np.array([1, 0, 0, 0, 0, 0], np.uint8), 1, -1, geomid)
+        assert geomid[0] == model.geom(TERRAIN_GEOM).id
+        return 5.0 - dist
+
+    # the MuJoCo surface is the baked heightfield: spawn platforms above and below 0, and a pit floor
+    for t in tiles:
+        assert ground_z(t["spawn_x"], t["spawn_y"]) == pytest.approx(t["spawn_z"], abs=2e-3), t["type"]
+    gaps = next(t for t in tiles if t["type"] == "gaps_crossing" and t["row"] == 1)
+    pit_x = gaps["spawn_x"] + gaps["platform_width"] / 2 + gaps["gap_width"] / 2
+    assert ground_z(pit_x, gaps["spawn_y"]) == pytest.approx(-gaps["gap_depth"], abs=2e-3)
+
+    # the G1 stands on the sunken spawn platform of the hardest Up Stairs tile exactly as it does on a
+    # flat floor (0.5 s of holding the default pose; with no policy it tips over after ~2 s on either)
+    t = next(t for t in tiles if t["type"] == "up_stairs" and t["row"] == 1)
+    assert t["spawn_z"] < -0.4
+
+    def stand(model, x, y, z, steps=100):
+        data = mujoco.MjData(model)
+        mujoco.mj_resetDataKeyframe(model, data, model.key(KEYFRAME).id)
+        data.qpos[0:3] = [x, y, z + DEFAULT_BASE_HEIGHT]
+        for _ in range(steps):
+            mujoco.mj_step(model, data)
+        return data
+
+    data = stand(model, t["spawn_x"], t["spawn_y"], t["spawn_z"])
+    flat = stand(build_mujoco_model(), 0.0, 0.0, 0.0)
+    assert data.qpos[2] - t["spawn_z"] == pytest.approx(flat.qpos[2], abs=5e-3)
+    assert data.qpos[2] - t["spawn_z"] > 0.65  # upright, not fallen through or into the pit walls
+    for site in FOOT_SITES:
+        foot = data.site(site).xpos
+        assert abs(foot[2] - t["spawn_z"]) < 0.01, site  # on the surface, not through it
+        assert math.hypot(foot[0] - t["spawn_x"], foot[1] - t["spawn_y"]) < 0.3
+    terrain_id = model.geom(TERRAIN_GEOM).id
+    touching = {model.body(model.geom_bodyid[c.geom2 if c.geom1 == terrain_id else c.geom1]).name
+                for c in data.contact[:data.ncon] if terrain_id in (c.geom1, c.geom2)}
+    assert touching == {"left_ankle_roll_link", "right_ankle_roll_link"}
