@@ -1,0 +1,87 @@
+"""The physics backend interface: N copies of one MjModel stepped in one batched call.
+
+The env reads and writes simulation state only through this interface, as torch tensors
+of shape ``[N, ...]`` that stay live across steps (views, where the backend allows), so the
+hot path has no per-env Python loop. ``backend_cpu`` runs mujoco.batch.Batch (MuJoCo 4, C
+threads, GIL released); ``backend_warp`` runs MuJoCo-Warp on a GPU (or slowly on the CPU).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import mujoco
+import torch
+
+STATE_FIELDS = ("qpos", "qvel", "ctrl")
+"""State the env writes: live, writable ``[N, n]`` tensors."""
+DERIVED_FIELDS = ("xpos", "xquat", "cfrc_ext", "actuator_force", "qacc", "cam_xpos", "cam_xmat", "site_xpos")
+"""Derived fields the env reads after a step: ``[N, ...]`` tensors refreshed by every call."""
+MODEL_FIELDS = ("geom_friction", "body_mass", "body_ipos", "actuator_gainprm", "actuator_biasprm")
+"""Model fields the env randomises per env."""
+
+
+class PhysicsBackend(ABC):
+    """N simulations of one model, with batched state access."""
+
+    model: mujoco.MjModel
+    """The host model every simulation is a copy of."""
+    num_envs: int
+    """Number of simulations."""
+    device: torch.device
+    """Where the state tensors live."""
+
+    @abstractmethod
+    def state(self, name: str) -> torch.Tensor:
+        """Live, writable ``[N, ...]`` tensor of a state field in STATE_FIELDS (float64 on CPU)."""
+
+    @abstractmethod
+    def derived(self, name: str) -> torch.Tensor:
+        """``[N, ...]`` tensor of a derived field in DERIVED_FIELDS, current after ``step``/``forward``."""
+
+    @abstractmethod
+    def model_field(self, name: str) -> torch.Tensor:
+        """Live, writable ``[N, ...]`` per-env copy of a model field in MODEL_FIELDS."""
+
+    @abstractmethod
+    def model_changed(self, ids: torch.Tensor) -> None:
+        """Recompute constants derived from edited model fields (masses, COM) for envs ``ids``."""
+
+    @abstractmethod
+    def step(self, nstep: int, ctrl_schedule: torch.Tensor | None = None) -> torch.Tensor:
+        """Advance every env by ``nstep`` physics steps; return ``[N]`` bool: the envs that failed.
+
+        ``ctrl_schedule`` ``[nstep, N, nu]`` sets ctrl before each physics step (actuator delay);
+        None keeps the current ctrl. A failed env (NaN, MuJoCo error, instability warning) has
+        undefined state and must be reset by the caller; the others advanced normally.
+        Positions and velocities of the derived fields are current at the new state.
+        """
+
+    @abstractmethod
+    def reset(self, ids: torch.Tensor) -> None:
+        """Reset envs ``ids`` to the model's defaults (the caller then writes state and calls forward)."""
+
+    @abstractmethod
+    def forward(self, ids: torch.Tensor) -> None:
+        """Recompute the derived fields of envs ``ids`` from their state."""
+
+
+def add_contact_force_sensor(spec: mujoco.MjSpec, site: str) -> None:
+    """Add an accelerometer on ``site``: MuJoCo then runs mj_rnePostConstraint every step,
+    which fills ``cfrc_ext`` (per-body contact wrench) that contact rewards and terminations read."""
+    spec.add_sensor(name="contact_force_trigger", type=mujoco.mjtSensor.mjSENS_ACCELEROMETER,
+                    objtype=mujoco.mjtObj.mjOBJ_SITE, objname=site)
+
+
+def make_backend(kind: str, model: mujoco.MjModel, num_envs: int, *, nthread: int = 0,
+                 device: str | torch.device = "cpu") -> PhysicsBackend:
+    """Backend ``kind`` ("cpu" or "warp") for ``num_envs`` copies of ``model``."""
+    if kind == "cpu":
+        from stages.train.env.backend_cpu import CpuBackend
+
+        return CpuBackend(model, num_envs, nthread=nthread)
+    if kind == "warp":
+        from stages.train.env.backend_warp import WarpBackend
+
+        return WarpBackend(model, num_envs, device=device)
+    raise ValueError(f"backend: expected 'cpu' or 'warp', got {kind!r}")

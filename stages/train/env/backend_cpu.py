@@ -1,0 +1,89 @@
+"""CPU backend: ``mujoco.batch.Batch`` (MuJoCo 4), all envs in one multi-threaded C call."""
+
+from __future__ import annotations
+
+import warnings
+
+import mujoco
+import numpy as np
+import torch
+from mujoco.batch import Batch, SimulationError
+
+from stages.train.env.backend import DERIVED_FIELDS, MODEL_FIELDS, STATE_FIELDS, PhysicsBackend
+
+_MODEL_CONST_FIELDS = ("body_mass", "body_ipos")  # read by mj_setConst
+
+
+class CpuBackend(PhysicsBackend):
+    """N simulations in one ``Batch``; tensors are zero-copy views of the batch's arrays."""
+
+    def __init__(self, model: mujoco.MjModel, num_envs: int, nthread: int = 0):
+        self.model = model
+        self.num_envs = num_envs
+        self.device = torch.device("cpu")
+        self.batch = Batch(model, num_envs, nthread=nthread)
+        """The MuJoCo batch (nsim = num_envs)."""
+        self._state = {k: torch.from_numpy(self.batch.bind(k)) for k in STATE_FIELDS}
+        with warnings.catch_warnings():  # outputs are read-only views; the env never writes them
+            warnings.simplefilter("ignore", UserWarning)
+            self._derived = {k: torch.from_numpy(self.batch.bind(k)) for k in DERIVED_FIELDS}
+        self._model: dict[str, torch.Tensor] = {}
+        self._warnings = self._warning_count()
+        self.batch.reset(keyframe=0 if model.nkey else -1)
+
+    def _warning_count(self) -> np.ndarray:
+        """[N] total MuJoCo warnings (bad qpos/qvel/qacc, ...) each env has raised so far."""
+        return self.batch.warning[..., 1].sum(axis=-1).copy()
+
+    def state(self, name: str) -> torch.Tensor:
+        return self._state[name]
+
+    def derived(self, name: str) -> torch.Tensor:
+        return self._derived[name]
+
+    def model_field(self, name: str) -> torch.Tensor:
+        if name not in MODEL_FIELDS:
+            raise KeyError(f"model field {name!r} is not randomised by the env (known: {MODEL_FIELDS})")
+        if name not in self._model:
+            self._model[name] = torch.from_numpy(self.batch.expand(name))
+        return self._model[name]
+
+    def model_changed(self, ids: torch.Tensor) -> None:
+        if any(k in self._model for k in _MODEL_CONST_FIELDS) and len(ids):
+            self.batch.set_const(np.sort(ids.cpu().numpy()).astype(np.int32))
+
+    def _call(self, fn, ids: np.ndarray | None = None, **kw) -> np.ndarray:
+        """Run a batch call; return [N] bool of envs that raised (they kept their pre-call state)."""
+        failed = np.zeros(self.num_envs, dtype=bool)
+        try:
+            fn(ids=ids, **kw)
+        except SimulationError as exc:
+            failed[exc.ids] = True
+        return failed
+
+    def step(self, nstep: int, ctrl_schedule: torch.Tensor | None = None) -> torch.Tensor:
+        vel = int(mujoco.mjtStage.mjSTAGE_VEL)
+        if ctrl_schedule is None:
+            failed = self._call(self.batch.step, nstep=nstep, stage=vel)
+        else:
+            failed = np.zeros(self.num_envs, dtype=bool)
+            ctrl = self._state["ctrl"]
+            for k in range(nstep):
+                ctrl.copy_(ctrl_schedule[k])
+                failed |= self._call(self.batch.step, nstep=1, stage=vel if k == nstep - 1 else 0)
+        count = self._warning_count()
+        # MuJoCo resets a diverged simulation itself and counts a warning: report it as failed
+        failed |= count > self._warnings
+        self._warnings = count
+        return torch.from_numpy(failed)
+
+    def reset(self, ids: torch.Tensor) -> None:
+        if len(ids):
+            idx = np.sort(ids.cpu().numpy()).astype(np.int32)
+            self.batch.reset(idx, keyframe=0 if self.model.nkey else -1, stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+            self._warnings[idx] = self._warning_count()[idx]
+
+    def forward(self, ids: torch.Tensor) -> None:
+        if len(ids):
+            idx = np.sort(ids.cpu().numpy()).astype(np.int32)
+            self._call(self.batch.forward, idx, stage=int(mujoco.mjtStage.mjSTAGE_VEL))

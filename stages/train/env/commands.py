@@ -1,0 +1,49 @@
+"""Goal-directed velocity commands toward the tile's goals (FACTS §5).
+
+v_cmd = position_gain x (goal - base) in the base yaw frame, forward speed clipped to a per-env
+limit drawn from ``lin_vel_x`` (resampled every 8-12 s), yaw rate = yaw_gain x heading error;
+a goal within ``goal_radius`` is reached and the next one (if any) becomes current. A share
+``standing_fraction`` of episodes gets a zero command throughout.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from stages.train.env.config import CommandConfig
+from stages.train.env.rotations import wrap_to_pi
+
+
+def goal_command(base_xy: torch.Tensor, base_yaw: torch.Tensor, goal_xy: torch.Tensor, speed_limit: torch.Tensor,
+                 cfg: CommandConfig) -> torch.Tensor:
+    """[N, 3] (vx, vy, yaw rate) in the base frame toward goal_xy [N, 2]."""
+    err = goal_xy - base_xy
+    c, s = torch.cos(base_yaw), torch.sin(base_yaw)
+    ex = c * err[:, 0] + s * err[:, 1]
+    ey = -s * err[:, 0] + c * err[:, 1]
+    vx = torch.minimum((cfg.position_gain * ex).clamp(min=0.0), speed_limit)
+    vy = (cfg.position_gain * ey).clamp(-cfg.lin_vel_y_max, cfg.lin_vel_y_max)
+    wz = (cfg.yaw_gain * wrap_to_pi(torch.atan2(ey, ex))).clamp(-cfg.yaw_rate_max, cfg.yaw_rate_max)
+    return torch.stack([vx, vy, wz], dim=-1)
+
+
+def sample_speed_limit(n: int, cfg: CommandConfig, generator: torch.Generator, device) -> torch.Tensor:
+    """[n] forward speed limits drawn uniformly from ``lin_vel_x``."""
+    lo, hi = cfg.lin_vel_x
+    return lo + (hi - lo) * torch.rand(n, generator=generator, device=device)
+
+
+def sample_resample_time(n: int, cfg: CommandConfig, generator: torch.Generator, device) -> torch.Tensor:
+    """[n] seconds until the next speed-limit resample."""
+    lo, hi = cfg.resample_s
+    return lo + (hi - lo) * torch.rand(n, generator=generator, device=device)
+
+
+def advance_goals(base_xy: torch.Tensor, goals: torch.Tensor, goal_index: torch.Tensor, num_goals: torch.Tensor,
+                  radius: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(new goal index [N], all goals reached [N] bool) after checking the current goal [N, G, 3]."""
+    cur = goals[torch.arange(len(goals), device=goals.device), goal_index, :2]
+    near = (cur - base_xy).norm(dim=-1) < radius
+    index = torch.where(near, (goal_index + 1).clamp(max=num_goals - 1), goal_index)
+    done = near & (goal_index == num_goals - 1)
+    return index, done

@@ -1,0 +1,407 @@
+"""Typed config of the batched G1 parkour env (built with ``shared.config.build``).
+
+Defaults follow FACTS §1-§5 (Project Instinct parkour, mjlab). Every switchable
+part (a noise model, a randomisation) has an ``enabled`` flag and its range here;
+the train stage nests ``EnvConfig`` under its own config as ``env``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from shared.config import require
+
+
+def _range(rng: tuple[float, float], key: str) -> None:
+    require(all(math.isfinite(v) for v in rng), key, f"must be finite, got {list(rng)}")
+    require(rng[0] <= rng[1], key, f"min {rng[0]} is greater than max {rng[1]}")
+
+
+@dataclass
+class TerrainConfig:
+    """Where the terrain comes from: terrain_gen's artifacts, or a generated flat grid."""
+
+    heightfield: Path | None = None
+    """terrain_gen's heightfield .npz; None builds a flat grid of ``flat_rows x flat_cols`` tiles."""
+    tiles: Path | None = None
+    """terrain_gen's tiles.parquet (spawn pose, goals, type, difficulty per tile); required with heightfield."""
+    tile_size: float = 8.0
+    """Tile side (m) of the generated flat grid."""
+    flat_rows: int = 2
+    """Difficulty rows of the generated flat grid."""
+    flat_cols: int = 2
+    """Type columns of the generated flat grid."""
+    flat_resolution: float = 0.1
+    """Cell size (m) of the generated flat grid."""
+    flat_goal_distance: float = 3.7
+    """Distance (m) from spawn to goal on the generated flat tiles (FACTS §4)."""
+    spawn_xy_noise: float = 0.1
+    """Half-width (m) of the uniform noise on the spawn position (FACTS §5 reset pose +-0.1)."""
+    spawn_yaw_noise: float = 0.3
+    """Half-width (rad) of the uniform noise around the spawn yaw."""
+    border_margin: float = 0.5
+    """Out of bounds when the base is closer than this (m) to the heightfield's edge."""
+
+    def __post_init__(self) -> None:
+        require(self.tile_size > 0, "tile_size", f"must be > 0, got {self.tile_size}")
+        require(self.flat_rows >= 1 and self.flat_cols >= 1, "flat_rows",
+                f"flat grid needs >= 1 row and column, got {self.flat_rows}x{self.flat_cols}")
+        require(self.flat_resolution > 0, "flat_resolution", f"must be > 0, got {self.flat_resolution}")
+        require(0 < self.flat_goal_distance < self.tile_size, "flat_goal_distance",
+                f"must be in (0, tile_size), got {self.flat_goal_distance}")
+        require((self.heightfield is None) == (self.tiles is None), "tiles",
+                "heightfield and tiles must be given together (both from terrain_gen) or both left out")
+        require(self.spawn_xy_noise >= 0 and self.spawn_yaw_noise >= 0, "spawn_xy_noise", "must be >= 0")
+
+
+@dataclass
+class CommandConfig:
+    """Goal-directed velocity commands (FACTS §5)."""
+
+    position_gain: float = 2.0
+    """Commanded velocity = gain x position error to the current goal (base frame)."""
+    lin_vel_x: tuple[float, float] = (0.45, 0.8)
+    """Range of the per-env forward speed limit (m/s), resampled with the command."""
+    lin_vel_y_max: float = 0.0
+    """Lateral speed limit (m/s); 0 steers by yaw alone, as the parkour config does."""
+    yaw_gain: float = 1.0
+    """Yaw-rate command = gain x heading error to the goal."""
+    yaw_rate_max: float = 1.0
+    """Yaw-rate limit (rad/s)."""
+    resample_s: tuple[float, float] = (8.0, 12.0)
+    """Interval (s) between speed-limit resamples."""
+    standing_fraction: float = 0.05
+    """Share of envs (drawn per episode) that get a zero command for the whole episode."""
+    goal_radius: float = 0.4
+    """A goal counts as reached within this distance (m) (FACTS §4)."""
+    stand_threshold: float = 0.1
+    """Commands below this norm count as standing (stand-still reward, air-time gating)."""
+
+    def __post_init__(self) -> None:
+        _range(self.lin_vel_x, "lin_vel_x")
+        _range(self.resample_s, "resample_s")
+        require(self.resample_s[0] > 0, "resample_s", "must be > 0")
+        require(0.0 <= self.standing_fraction <= 1.0, "standing_fraction",
+                f"must be in [0, 1], got {self.standing_fraction}")
+        require(self.goal_radius > 0, "goal_radius", f"must be > 0, got {self.goal_radius}")
+        require(self.position_gain > 0, "position_gain", f"must be > 0, got {self.position_gain}")
+
+
+@dataclass
+class RewardConfig:
+    """Weight of each reward term (FACTS §5); a weight of 0 switches the term off.
+
+    Each term's value is multiplied by its weight and by the control step (0.02 s),
+    as Isaac Lab / mjlab do, so weights are per second.
+    """
+
+    track_lin_vel: float = 2.0
+    """exp(-|v_cmd_xy - v_xy|^2 / std^2)."""
+    track_ang_vel: float = 2.0
+    """exp(-(w_cmd_z - w_z)^2 / std^2)."""
+    alive: float = 3.0
+    """1 per step while not terminated."""
+    feet_air_time: float = 0.5
+    """sum over touch-downs of (air time - threshold), while moving."""
+    feet_slide: float = -0.4
+    """sum of foot xy speed while in contact."""
+    flat_orientation: float = -3.0
+    """|projected gravity xy|^2."""
+    action_rate: float = -0.005
+    """|a_t - a_{t-1}|^2."""
+    joint_limits: float = -1.0
+    """Amount by which joints exceed the soft limits."""
+    torques: float = -1.5e-7
+    """sum of actuator torque^2."""
+    joint_acc: float = -1.25e-7
+    """sum of joint acceleration^2."""
+    undesired_contacts: float = -1.0
+    """Number of non-foot bodies touching the terrain."""
+    stand_still: float = -0.3
+    """|q - q_default|_1 while the command is zero."""
+    tracking_std: float = 0.5
+    """std of both exp tracking kernels."""
+    air_time_threshold: float = 0.5
+    """Air time (s) above which a step is rewarded."""
+
+    def __post_init__(self) -> None:
+        require(self.tracking_std > 0, "tracking_std", f"must be > 0, got {self.tracking_std}")
+
+    def weights(self) -> dict[str, float]:
+        """Term name -> weight, for the terms in ``rewards.TERMS``."""
+        return {k: getattr(self, k) for k in (
+            "track_lin_vel", "track_ang_vel", "alive", "feet_air_time", "feet_slide", "flat_orientation",
+            "action_rate", "joint_limits", "torques", "joint_acc", "undesired_contacts", "stand_still")}
+
+
+@dataclass
+class TerminationConfig:
+    """Episode ends (FACTS §5)."""
+
+    episode_length_s: float = 20.0
+    """Timeout (s), reported as time_outs."""
+    max_tilt: float = 1.0
+    """Terminate when the base tilts more than this (rad) from upright."""
+    min_base_height: float = 0.5
+    """Terminate when the pelvis is lower than this (m) above the terrain under it."""
+    torso_contact: bool = True
+    """Terminate when the torso or pelvis touches the terrain."""
+    contact_force_threshold: float = 1.0
+    """Contact force (N) that counts as touching."""
+    max_joint_vel: float = 100.0
+    """Joint speed (rad/s) above which the physics counts as unstable (env reset alone, logged)."""
+
+    def __post_init__(self) -> None:
+        require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
+
+
+@dataclass
+class DepthNoiseConfig:
+    """Depth noise models (FACTS §3); each switchable, ``level`` scales its strength."""
+
+    gaussian: bool = True
+    """Add N(0, (gaussian_std * level)^2) metres per pixel."""
+    gaussian_std: float = 0.02
+    """Base std (m) of the Gaussian noise."""
+    dropout: bool = True
+    """Random holes: pixels read as max range with probability dropout_prob * level."""
+    dropout_prob: float = 0.02
+    """Base hole probability per pixel."""
+    edge_artifacts: bool = True
+    """Pixels next to a depth edge (stereo shadow) read as max range with probability edge_prob * level."""
+    edge_prob: float = 0.3
+    """Base probability at an edge pixel."""
+    edge_threshold: float = 0.1
+    """Depth jump (m) between neighbouring pixels that counts as an edge."""
+    latency: bool = True
+    """Per-episode 0-1 frame delay."""
+    latency_prob: float = 0.5
+    """Probability that an episode sees the previous frame."""
+    pose_jitter: bool = True
+    """Per-episode camera pose error."""
+    pose_jitter_pos: float = 0.01
+    """Half-width (m) of the camera position error, times level."""
+    pose_jitter_rot: float = 0.035
+    """Half-width (rad) of the camera pitch/yaw/roll error, times level (~2 deg)."""
+    level: float = 1.0
+    """Global strength of all enabled noise models (0 = clean)."""
+
+    def __post_init__(self) -> None:
+        for k in ("gaussian_std", "dropout_prob", "edge_prob", "edge_threshold", "latency_prob",
+                  "pose_jitter_pos", "pose_jitter_rot", "level"):
+            require(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
+        for k in ("dropout_prob", "edge_prob", "latency_prob"):
+            require(getattr(self, k) <= 1, k, f"must be <= 1, got {getattr(self, k)}")
+
+
+@dataclass
+class DepthConfig:
+    """Ray-cast depth camera (FACTS §3)."""
+
+    enabled: bool = True
+    """Compute the depth group; False leaves it out of the observations (proprioception only)."""
+    width: int = 64
+    """Full image width (px) before cropping."""
+    height: int = 36
+    """Full image height (px) before cropping."""
+    fov_x_deg: float = 89.5
+    """Horizontal field of view (deg)."""
+    fov_y_deg: float = 58.3
+    """Vertical field of view (deg)."""
+    near: float = 0.1
+    """Minimum range (m)."""
+    far: float = 2.5
+    """Maximum range (m); misses read as far."""
+    crop_top: int = 18
+    """Rows removed from the top."""
+    crop_bottom: int = 0
+    """Rows removed from the bottom."""
+    crop_left: int = 16
+    """Columns removed from the left."""
+    crop_right: int = 16
+    """Columns removed from the right."""
+    blur: bool = True
+    """Gaussian blur k3 sigma 1 after cropping."""
+    coarse_samples: int = 12
+    """March samples between the per-env terrain height bounds (first bracket of the hit)."""
+    refine_iters: int = 5
+    """Regula-falsi (Illinois) iterations inside the bracket."""
+    update_every: int = 1
+    """Refresh the image every this many control steps (1 = 50 Hz)."""
+    noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
+    """Noise models."""
+
+    def __post_init__(self) -> None:
+        require(self.width > 0 and self.height > 0, "width", "image size must be > 0")
+        require(0 < self.fov_x_deg < 180 and 0 < self.fov_y_deg < 180, "fov_x_deg", "FOV must be in (0, 180)")
+        require(0 < self.near < self.far, "near", f"need 0 < near < far, got {self.near}, {self.far}")
+        require(self.crop_top + self.crop_bottom < self.height, "crop_top", "crop removes every row")
+        require(self.crop_left + self.crop_right < self.width, "crop_left", "crop removes every column")
+        require(self.coarse_samples >= 2, "coarse_samples", f"must be >= 2, got {self.coarse_samples}")
+        require(self.refine_iters >= 0, "refine_iters", "must be >= 0")
+        require(self.update_every >= 1, "update_every", "must be >= 1")
+
+    @property
+    def out_shape(self) -> tuple[int, int]:
+        """(rows, cols) of the processed image: 18 x 32 by default."""
+        return (self.height - self.crop_top - self.crop_bottom, self.width - self.crop_left - self.crop_right)
+
+
+@dataclass
+class HeightScanConfig:
+    """Privileged height scan around the base (legged_gym style grid, in the yaw frame)."""
+
+    size_x: float = 1.6
+    """Grid length (m) along the heading."""
+    size_y: float = 1.0
+    """Grid width (m)."""
+    resolution: float = 0.1
+    """Grid spacing (m)."""
+    clip: float = 1.0
+    """Heights relative to the base are clipped to +-clip (m)."""
+
+    def __post_init__(self) -> None:
+        require(self.resolution > 0, "resolution", f"must be > 0, got {self.resolution}")
+        require(self.size_x >= 0 and self.size_y >= 0, "size_x", "must be >= 0")
+
+
+@dataclass
+class ObservationConfig:
+    """Observation groups (shared/policy_obs.py, shared/amp_state.py)."""
+
+    noise: bool = True
+    """Add the uniform noise of shared/policy_obs.NOISE to the policy group."""
+    noise_scale: float = 1.0
+    """Multiplier of every noise half-width."""
+    height_scan: HeightScanConfig = field(default_factory=HeightScanConfig)
+    """Privileged height scan group."""
+
+    def __post_init__(self) -> None:
+        require(self.noise_scale >= 0, "noise_scale", "must be >= 0")
+
+
+@dataclass
+class RandomizationConfig:
+    """Domain randomisation (FACTS §5), each switchable; drawn per episode at reset unless noted."""
+
+    friction: bool = True
+    """Per-env friction coefficient of every geom."""
+    friction_range: tuple[float, float] = (0.3, 1.6)
+    """Sliding friction range."""
+    base_mass: bool = True
+    """Added pelvis mass."""
+    base_mass_range: tuple[float, float] = (-1.0, 3.0)
+    """Added mass (kg)."""
+    base_com: bool = True
+    """Torso centre-of-mass offset."""
+    base_com_range: float = 0.025
+    """Half-width (m) of the COM offset per axis."""
+    pd_gains: bool = True
+    """Scale of actuator Kp and Kd."""
+    kp_range: tuple[float, float] = (0.9, 1.1)
+    """Kp multiplier."""
+    kd_range: tuple[float, float] = (0.9, 1.1)
+    """Kd multiplier."""
+    joint_offsets: bool = True
+    """Calibration error: a per-joint offset between the commanded and the true zero."""
+    joint_offset_range: float = 0.15
+    """Half-width (rad) of the offset (FACTS §5)."""
+    pushes: bool = True
+    """Random base velocity kicks."""
+    push_interval_s: tuple[float, float] = (1.0, 3.0)
+    """Time (s) between pushes."""
+    push_vel_xy: float = 0.5
+    """Half-width (m/s) of the xy velocity kick."""
+    actuator_delay: bool = True
+    """Per-episode delay of the PD targets."""
+    actuator_delay_steps: tuple[int, int] = (0, 2)
+    """Delay range (physics steps)."""
+    reset_joint_pos: float = 0.1
+    """Half-width (rad) of the reset joint position noise (FACTS §5)."""
+    reset_base_vel: float = 0.2
+    """Half-width (m/s, rad/s) of the reset base velocity noise (FACTS §5)."""
+
+    def __post_init__(self) -> None:
+        for k in ("friction_range", "base_mass_range", "kp_range", "kd_range", "push_interval_s"):
+            _range(getattr(self, k), k)
+        require(self.friction_range[0] > 0, "friction_range", "must be > 0")
+        require(self.kp_range[0] > 0 and self.kd_range[0] > 0, "kp_range", "gain multipliers must be > 0")
+        require(self.push_interval_s[0] > 0, "push_interval_s", "must be > 0")
+        lo, hi = self.actuator_delay_steps
+        require(0 <= lo <= hi <= 3, "actuator_delay_steps",
+                f"must satisfy 0 <= min <= max < decimation (4), got {[lo, hi]}")
+        for k in ("base_com_range", "joint_offset_range", "push_vel_xy", "reset_joint_pos", "reset_base_vel"):
+            require(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
+
+
+@dataclass
+class CurriculumConfig:
+    """Terrain curriculum between difficulty rows (rule in curriculum.py)."""
+
+    enabled: bool = True
+    """Move envs between rows at reset."""
+    max_init_level: int = 0
+    """Envs start on a random row in [0, max_init_level]."""
+    promote_fraction: float = 0.5
+    """Promote when the robot walked more than this share of the tile size (or reached its goal)."""
+    demote_fraction: float = 0.5
+    """Demote when it walked less than this share of the commanded distance."""
+
+    def __post_init__(self) -> None:
+        require(self.max_init_level >= 0, "max_init_level", "must be >= 0")
+        require(0 < self.promote_fraction and 0 < self.demote_fraction, "promote_fraction", "must be > 0")
+
+
+@dataclass
+class ReferenceInitConfig:
+    """Reference-state initialisation from motion_retarget's motions.parquet."""
+
+    motions: Path | None = None
+    """Path of motions.parquet; None disables reference-state init."""
+    probability: float = 0.0
+    """Share of resets that start from a random reference frame."""
+
+    def __post_init__(self) -> None:
+        require(0.0 <= self.probability <= 1.0, "probability", f"must be in [0, 1], got {self.probability}")
+        require(self.probability == 0.0 or self.motions is not None, "motions",
+                "reference-state init needs a motions.parquet path")
+
+
+@dataclass
+class EnvConfig:
+    """The batched G1 parkour env."""
+
+    num_envs: int = 64
+    """Number of envs (one robot each, over the shared terrain)."""
+    backend: Literal["cpu", "warp"] = "cpu"
+    """Physics backend: CPU MuJoCo (mujoco.batch.Batch) or MuJoCo-Warp."""
+    nthread: int = 0
+    """CPU backend threads (0 = all cores)."""
+    device: str = "cpu"
+    """Torch device of the observations and actions."""
+    seed: int = 0
+    """Seed of every random draw in the env."""
+    action_clip: float = 100.0
+    """Actions are clipped to +-action_clip before scaling."""
+    torch_threads: int = 1
+    """Torch intra-op threads inside env calls (restored after). MuJoCo's batch threads keep the
+    cores busy between calls, and a second torch thread then stalls every parallel op (measured
+    40x slower on 2 cores); the learner keeps its own thread count."""
+    terrain: TerrainConfig = field(default_factory=TerrainConfig)
+    commands: CommandConfig = field(default_factory=CommandConfig)
+    rewards: RewardConfig = field(default_factory=RewardConfig)
+    terminations: TerminationConfig = field(default_factory=TerminationConfig)
+    depth: DepthConfig = field(default_factory=DepthConfig)
+    observations: ObservationConfig = field(default_factory=ObservationConfig)
+    randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    reference_init: ReferenceInitConfig = field(default_factory=ReferenceInitConfig)
+
+    def __post_init__(self) -> None:
+        require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
+        require(self.nthread >= 0, "nthread", f"must be >= 0, got {self.nthread}")
+        require(self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
+        require(self.action_clip > 0, "action_clip", f"must be > 0, got {self.action_clip}")

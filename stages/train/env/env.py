@@ -1,0 +1,458 @@
+"""The batched G1 parkour env: rsl-rl-lib 5.5.1's ``VecEnv`` over N robots on one terrain.
+
+One robot model per env (one simulation per env in the batch, so robots never touch each
+other), all stepped in one batched call per control step (physics 200 Hz, policy 50 Hz,
+decimation 4). Observations, rewards, terminations and resets are vectorised torch code;
+an env whose physics fails (NaN, MuJoCo error) is reset alone and counted.
+
+Observation groups (TensorDict, float32, batch [N]):
+  policy [N, 8*96], critic [N, 99], amp [N, 8*67], height_scan [N, K], depth [N, 1, 18, 32]
+  (depth only with ``depth.enabled``). ``step`` returns extras with "time_outs" [N] bool,
+  "log" (scalars for rsl-rl's logger) and "amp_terminal" [N, 67].
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+from rsl_rl.env import VecEnv
+from tensordict import TensorDict
+
+from shared import amp_state as amp
+from shared import policy_obs as pobs
+from shared.g1 import (
+    ACTUATORS,
+    CONTROL_DT,
+    DECIMATION,
+    DEFAULT_BASE_HEIGHT,
+    DEFAULT_JOINT_POS,
+    FOOT_BODIES,
+    JOINT_LOWER,
+    JOINT_UPPER,
+    NUM_JOINTS,
+    PELVIS_BODY,
+    SOFT_JOINT_LOWER,
+    SOFT_JOINT_UPPER,
+    TORSO_BODY,
+    build_mujoco_spec,
+)
+from shared.heightfield import Heightfield
+from stages.train.env import commands, curriculum, observations, randomization, rewards, terminations
+from stages.train.env.backend import add_contact_force_sensor, make_backend
+from stages.train.env.config import EnvConfig
+from stages.train.env.depth import DepthCamera
+from stages.train.env.heightmap import HeightMap, scan_pattern
+from stages.train.env.metrics import METRICS, EpisodeMetrics
+from stages.train.env.reference_init import ReferenceStates
+from stages.train.env.rotations import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inverse, yaw_of
+from stages.train.env.state import MdpState
+from stages.train.env.tiles import TileTable, flat_grid, load_tiles
+
+@contextlib.contextmanager
+def torch_threads(n: int):
+    """Run the block with ``n`` torch intra-op threads, then restore the caller's count."""
+    old = torch.get_num_threads()
+    if old == n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+CAMERA = "depth_camera"
+"""Camera of the G1 model the depth group is cast from."""
+IMU_SITE = "imu"
+"""Site that carries the accelerometer that makes MuJoCo fill cfrc_ext."""
+
+
+class ParkourEnv(VecEnv):
+    """N G1 robots on the parkour terrain, as an rsl-rl-lib VecEnv."""
+
+    def __init__(self, cfg: EnvConfig):
+        self.cfg = cfg
+        """The env config (rsl-rl stores it with the run)."""
+        self.device = torch.device(cfg.device)
+        self.num_envs = cfg.num_envs
+        self.num_actions = NUM_JOINTS
+        self.dt = CONTROL_DT
+        """Control step (s)."""
+        self.decimation = DECIMATION
+        self.max_episode_length = int(round(cfg.terminations.episode_length_s / CONTROL_DT))
+        self.episode_length_buf = torch.zeros(self.num_envs, dtype=torch.long, device=self.device)
+        self.generator = torch.Generator(device=self.device).manual_seed(cfg.seed)
+        n, dev, g = self.num_envs, self.device, self.generator
+
+        # terrain and tiles
+        tc = cfg.terrain
+        if tc.heightfield is None:
+            field, tiles = flat_grid(tc.flat_rows, tc.flat_cols, tc.tile_size, tc.flat_resolution, tc.flat_goal_distance)
+        else:
+            field, tiles = Heightfield.load(tc.heightfield), load_tiles(tc.tiles)
+        self.field: Heightfield = field
+        """The terrain heightfield."""
+        self.hmap = HeightMap(field, dev)
+        """Torch sampler of the terrain."""
+        self.tiles: TileTable = tiles.to(dev)
+        """Tile table (spawn poses, goals, type, difficulty)."""
+        self.tile_size = float((self.tiles.bounds[0, 1] - self.tiles.bounds[0, 0]).item())
+
+        # model and physics
+        spec = build_mujoco_spec(field)
+        add_contact_force_sensor(spec, IMU_SITE)
+        self.model = spec.compile()
+        """The MjModel every env is a copy of."""
+        self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev)
+        """The physics backend (all envs, one batched call)."""
+        m = self.model
+        body = lambda name: m.body(name).id  # noqa: E731
+        self.pelvis_id, self.torso_id = body(PELVIS_BODY), body(TORSO_BODY)
+        self.foot_ids = torch.tensor([body(b) for b in FOOT_BODIES], device=dev)
+        colliding = sorted({int(m.geom_bodyid[i]) for i in range(m.ngeom) if m.geom_bodyid[i] > 0
+                            and m.geom_conaffinity[i] > 0})
+        self.terminal_ids = torch.tensor([self.torso_id, self.pelvis_id], device=dev)
+        """Bodies whose contact ends an episode."""
+        self.undesired_ids = torch.tensor([b for b in colliding if b not in (*self.foot_ids.tolist(), self.torso_id,
+                                                                             self.pelvis_id)], device=dev)
+        """Bodies whose contact is penalised (knees, shins, arms, ...)."""
+        self.cam_id = m.camera(CAMERA).id
+
+        f32 = lambda a: torch.as_tensor(a, dtype=torch.float32, device=dev)  # noqa: E731
+        self.default_joint_pos = f32(DEFAULT_JOINT_POS)
+        self.action_scale = f32(ACTUATORS.action_scale)
+        self.kp, self.kd = f32(ACTUATORS.kp), f32(ACTUATORS.kd)
+        self.joint_lower, self.joint_upper = f32(JOINT_LOWER), f32(JOINT_UPPER)
+        self.reward_consts = {"soft_lower": f32(SOFT_JOINT_LOWER), "soft_upper": f32(SOFT_JOINT_UPPER),
+                              "undesired_bodies": self.undesired_ids,
+                              "contact_threshold": cfg.terminations.contact_force_threshold}
+        self.nominal = {"geom_friction": f32(m.geom_friction), "body_mass": f32(m.body_mass),
+                        "body_ipos": f32(m.body_ipos)}
+
+        # per-env buffers
+        z = lambda *s, dtype=torch.float32: torch.zeros(n, *s, dtype=dtype, device=dev)  # noqa: E731
+        self.actions, self.last_actions = z(NUM_JOINTS), z(NUM_JOINTS)
+        self.targets = self.default_joint_pos.repeat(n, 1)
+        """[N, 29] PD targets of the last step (for the actuator delay)."""
+        self.joint_offsets = z(NUM_JOINTS)
+        self.delay = z(dtype=torch.long)
+        self.push_timer = z()
+        self.command = z(3)
+        self.speed_limit, self.resample_timer = z(), z()
+        self.standing = z(dtype=torch.bool)
+        self.goal_index = z(dtype=torch.long)
+        self.goal_reached = z(dtype=torch.bool)
+        """[N] the final goal of the episode has been reached."""
+        cols = self.tiles.num_cols
+        self.col = torch.arange(n, device=dev) % cols
+        """[N] type column of each env (fixed)."""
+        self.level = torch.randint(0, min(cfg.curriculum.max_init_level, self.tiles.num_rows - 1) + 1, (n,),
+                                   generator=g, device=dev)
+        """[N] difficulty row of each env (moved by the curriculum)."""
+        self.tile = self.tiles.grid[self.level, self.col]
+        self.spawn_xy = z(2)
+        self.commanded_distance = z()
+        self.air_time = z(2)
+        self.prev_base_xy, self.prev_foot_xy = z(2), z(2, 2)
+        self.reward_sums: dict[str, torch.Tensor] = {}
+        self.unstable_total = 0
+        """Envs reset because their physics failed, since construction."""
+        self.metrics = EpisodeMetrics(n, len(self.tiles.type_names), self.tiles.num_rows, dev)
+        self.ref_states = (ReferenceStates(cfg.reference_init.motions, dev)
+                           if cfg.reference_init.motions is not None and cfg.reference_init.probability > 0 else None)
+        self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
+                                         cfg.observations.height_scan.resolution, dev)
+        self.depth_camera = DepthCamera(cfg.depth, self.hmap, n, g, dev) if cfg.depth.enabled else None
+        self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
+        self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
+        self.recorder = None
+        """Optional ``recording.EpisodeRecorder`` fed every step."""
+        self._depth_image: torch.Tensor | None = None
+        self._step_count = 0
+
+        all_ids = torch.arange(n, device=dev)
+        with torch_threads(cfg.torch_threads):
+            self._reset_envs(all_ids)
+            self._obs = self._observe(self._read_state(), all_ids)
+
+    # ------------------------------------------------------------------ state
+    def _read_state(self) -> MdpState:
+        """MdpState of every env from the backend's live arrays (positions current after the step)."""
+        b = self.backend
+        qpos = torch.nan_to_num(b.state("qpos").float())
+        qvel = torch.nan_to_num(b.state("qvel").float())
+        foot_xy = b.derived("xpos")[:, self.foot_ids, :2].float()
+        force = b.derived("cfrc_ext")[..., 3:].float().norm(dim=-1)  # [N, nbody]
+        quat = qpos[:, 3:7]
+        down = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(len(quat), 3)
+        q = qpos[:, 7:]
+        return MdpState(
+            base_pos=qpos[:, :3], base_quat=quat, base_lin_vel=quat_rotate_inverse(quat, qvel[:, :3]),
+            base_ang_vel=qvel[:, 3:6], projected_gravity=quat_rotate_inverse(quat, down), joint_pos=q,
+            joint_pos_rel=q - self.default_joint_pos, joint_vel=qvel[:, 6:],
+            joint_acc=torch.nan_to_num(b.derived("qacc")[:, 6:].float()),
+            torques=torch.nan_to_num(b.derived("actuator_force").float()), action=self.actions,
+            last_action=self.last_actions, command=self.command,
+            foot_contact=force[:, self.foot_ids] > self.cfg.terminations.contact_force_threshold,
+            foot_first_contact=torch.zeros(len(q), 2, dtype=torch.bool, device=self.device),
+            foot_air_time=torch.zeros(len(q), 2, device=self.device),
+            foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt, contact_force=torch.nan_to_num(force),
+            terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing)
+
+    def _foot_xy(self) -> torch.Tensor:
+        return self.backend.derived("xpos")[:, self.foot_ids, :2].float()
+
+    # ------------------------------------------------------------------ VecEnv
+    def get_observations(self) -> TensorDict:
+        """The current observation groups."""
+        return self._obs
+
+    def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        """Apply actions [N, 29] for one control step (4 physics steps); see the module docstring."""
+        with torch_threads(self.cfg.torch_threads):
+            return self._step(actions)
+
+    def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
+        cfg, dev, n = self.cfg, self.device, self.num_envs
+        if actions.shape != (n, self.num_actions):
+            raise ValueError(f"actions: expected shape {(n, self.num_actions)}, got {tuple(actions.shape)}")
+        a = torch.nan_to_num(actions.to(dev, torch.float32)).clamp(-cfg.action_clip, cfg.action_clip)
+        self.last_actions = self.actions
+        self.actions = a
+        target = self.default_joint_pos + self.joint_offsets + a * self.action_scale
+        rc = cfg.randomization
+        if rc.actuator_delay and rc.actuator_delay_steps[1] > 0:
+            sched = randomization.ctrl_schedule(self.targets, target, self.delay, self.decimation).double()
+            failed = self.backend.step(self.decimation, sched)
+        else:
+            self.backend.state("ctrl").copy_(target)
+            failed = self.backend.step(self.decimation)
+        self.targets = target
+        self.episode_length_buf += 1
+        self._step_count += 1
+
+        s = self._read_state()
+        qvel = self.backend.state("qvel")
+        unstable = failed.to(dev) | ~torch.isfinite(qvel).all(-1).to(dev) | ~torch.isfinite(
+            self.backend.state("qpos")).all(-1).to(dev) | (s.joint_vel.abs().amax(-1) > cfg.terminations.max_joint_vel)
+
+        # feet air time (before the reward reads it)
+        first = s.foot_contact & (self.air_time > 0)
+        s.foot_first_contact = first
+        self.air_time += self.dt
+        s.foot_air_time = torch.where(first, self.air_time, torch.zeros_like(self.air_time))
+        self.air_time = torch.where(s.foot_contact, torch.zeros_like(self.air_time), self.air_time)
+
+        # terminations
+        tc = cfg.terminations
+        terminated = terminations.bad_orientation(s.projected_gravity, tc.max_tilt)
+        terminated |= terminations.base_too_low(s.base_pos[:, 2], s.terrain_height, tc.min_base_height)
+        terminated |= terminations.out_of_bounds(self.hmap.inside(s.base_pos[:, :2], cfg.terrain.border_margin))
+        if tc.torso_contact:
+            terminated |= terminations.torso_contact(s.contact_force[:, self.terminal_ids], tc.contact_force_threshold)
+        time_out = terminations.timeout(self.episode_length_buf, self.max_episode_length) & ~terminated
+        terminated &= ~unstable
+
+        # rewards with the command the policy acted on
+        reward, parts = rewards.compute(s, cfg.rewards, self.reward_consts | {"terminated": terminated}, self.dt)
+        reward = torch.where(unstable, torch.zeros_like(reward), reward)
+        for k, v in parts.items():
+            self.reward_sums[k] = self.reward_sums.get(k, torch.zeros(n, device=dev)) + v
+
+        # goals, metrics, command for the next step
+        base_xy = s.base_pos[:, :2]
+        goals = self.tiles.goals[self.tile]
+        self.goal_index, final = commands.advance_goals(base_xy, goals, self.goal_index, self.tiles.num_goals[self.tile],
+                                                       cfg.commands.goal_radius)
+        self.goal_reached |= final & ~unstable
+        goal_xy = goals[torch.arange(n, device=dev), self.goal_index, :2]
+        near = (goal_xy - base_xy).norm(dim=-1) < cfg.commands.goal_radius
+        track = rewards.track_lin_vel(s.command[:, :2], s.base_lin_vel[:, :2], cfg.rewards.tracking_std)
+        self.metrics.accumulate(near, track, (base_xy - self.prev_base_xy).norm(dim=-1))
+        self.commanded_distance += s.command[:, :2].norm(dim=-1) * self.dt
+        self.prev_base_xy = base_xy
+        self.prev_foot_xy = self._foot_xy()
+        self._update_commands(base_xy, yaw_of(s.base_quat))
+        self._push()
+
+        amp_terminal = observations.amp_frame(s)
+        amp_terminal = torch.where(unstable[:, None], self.amp_history.buf[:, -1], amp_terminal)
+        dones = terminated | time_out | unstable
+        ids = dones.nonzero(as_tuple=False).flatten()
+        log = {"/env/unstable_resets": float(unstable.sum()), "/env/terminated": float(terminated.float().mean()),
+               "/curriculum/mean_level": float(self.level.float().mean())}
+        if len(ids):
+            self.unstable_total += int(unstable.sum())
+            log |= self._episode_log(ids, terminated, time_out)
+            self._reset_envs(ids)
+            s = self._read_state()
+        self._obs = self._observe(s, ids)
+        if self.recorder is not None:
+            self.recorder.record(self, ids)
+        extras = {"time_outs": time_out, "log": log, "amp_terminal": amp_terminal}
+        return self._obs, reward, dones, extras
+
+    # ------------------------------------------------------------------ internals
+    def _observe(self, s: MdpState, fresh: torch.Tensor) -> TensorDict:
+        """Push the new frames (fill the history of just-reset envs) and assemble the groups."""
+        oc = self.cfg.observations
+        gen = self.generator if oc.noise else None
+        pf = observations.policy_frame(s, oc.noise_scale if oc.noise else 0.0, gen)
+        af = observations.amp_frame(s)
+        self.policy_history.push(pf)
+        self.amp_history.push(af)
+        self.policy_history.fill(fresh, pf[fresh])
+        self.amp_history.fill(fresh, af[fresh])
+        groups = {"policy": self.policy_history.flat(), "critic": observations.critic_frame(s),
+                  "amp": self.amp_history.flat(),
+                  "height_scan": observations.height_scan(s, self.hmap, self.scan_pattern, oc.height_scan.clip)}
+        if self.depth_camera is not None:
+            fresh_mask = torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+            fresh_mask[fresh] = True
+            if self._depth_image is None or self._step_count % self.cfg.depth.update_every == 0 or len(fresh):
+                cam_pos = self.backend.derived("cam_xpos")[:, self.cam_id].to(self.device)
+                cam_mat = self.backend.derived("cam_xmat")[:, self.cam_id].to(self.device)
+                self._depth_image = self.depth_camera.render(cam_pos, cam_mat, fresh_mask)
+            groups["depth"] = self._depth_image
+        return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+    def _update_commands(self, base_xy: torch.Tensor, base_yaw: torch.Tensor) -> None:
+        cc, n, dev = self.cfg.commands, self.num_envs, self.device
+        self.resample_timer -= self.dt
+        due = (self.resample_timer <= 0).nonzero(as_tuple=False).flatten()
+        if len(due):
+            self.speed_limit[due] = commands.sample_speed_limit(len(due), cc, self.generator, dev)
+            self.resample_timer[due] = commands.sample_resample_time(len(due), cc, self.generator, dev)
+        goal_xy = self.tiles.goals[self.tile, self.goal_index.clamp(max=self.tiles.goals.shape[1] - 1), :2]
+        cmd = commands.goal_command(base_xy, base_yaw, goal_xy, self.speed_limit, cc)
+        stop = self.standing | self.goal_reached
+        self.command = torch.where(stop[:, None], torch.zeros_like(cmd), cmd)
+
+    def _push(self) -> None:
+        rc = self.cfg.randomization
+        if not rc.pushes:
+            return
+        self.push_timer -= self.dt
+        due = (self.push_timer <= 0).nonzero(as_tuple=False).flatten()
+        if len(due):
+            kick = randomization.push_velocity(len(due), rc, self.generator, self.device)
+            self.backend.state("qvel")[due, :2] += kick.to(self.backend.state("qvel").dtype)
+            self.push_timer[due] = randomization.push_interval(len(due), rc, self.generator, self.device)
+
+    def _episode_log(self, ids: torch.Tensor, terminated: torch.Tensor, time_out: torch.Tensor) -> dict[str, float]:
+        """Scalars for rsl-rl's logger from the episodes ending now; updates the curriculum."""
+        log: dict[str, float] = {}
+        length_s = (self.episode_length_buf[ids].float() * self.dt).clamp(min=self.dt)
+        for k, v in self.reward_sums.items():
+            log[f"/reward/{k}"] = float((v[ids] / length_s).mean())
+            v[ids] = 0
+        success = self.goal_reached[ids] & ~terminated[ids]
+        type_id = self.tiles.type_id[self.tile[ids]]
+        values = self.metrics.finish(ids, type_id, self.level[ids], success)
+        for k in METRICS:
+            log[f"/metrics/{k}"] = float(values[k].mean())
+        for t, name in enumerate(self.tiles.type_names):
+            sel = type_id == t
+            if sel.any():
+                log[f"/metrics/{name}/success"] = float(values["success"][sel].mean())
+        cc = self.cfg.curriculum
+        if cc.enabled:
+            walked = (self.backend.state("qpos")[ids, :2].float() - self.spawn_xy[ids]).norm(dim=-1)
+            walked = torch.nan_to_num(walked)
+            self.level[ids] = curriculum.update_levels(
+                self.level[ids], walked, self.commanded_distance[ids], success, self.standing[ids], self.tile_size,
+                cc.promote_fraction, cc.demote_fraction, self.tiles.num_rows, self.generator)
+        return log
+
+    def _reset_envs(self, ids: torch.Tensor) -> None:
+        """Start new episodes for envs ``ids``: new tile spawn, randomisation, state, buffers."""
+        cfg, dev, g, k = self.cfg, self.device, self.generator, len(ids)
+        rc, tc = cfg.randomization, cfg.terrain
+        self.tile[ids] = self.tiles.grid[self.level[ids], self.col[ids]]
+        tile = self.tile[ids]
+        spawn = self.tiles.spawn[tile]
+        u = lambda *shape: torch.rand(*shape, generator=g, device=dev) * 2 - 1  # noqa: E731
+        xy = spawn[:, :2] + u(k, 2) * tc.spawn_xy_noise
+        yaw = spawn[:, 3] + u(k) * tc.spawn_yaw_noise
+        ground = self.hmap.height_at(xy)
+        q = self.default_joint_pos + u(k, NUM_JOINTS) * rc.reset_joint_pos
+        q = torch.minimum(torch.maximum(q, self.joint_lower), self.joint_upper)
+        quat = quat_from_yaw(yaw)
+        z = ground + DEFAULT_BASE_HEIGHT + 0.01
+        lin, ang = u(k, 3) * rc.reset_base_vel, u(k, 3) * rc.reset_base_vel
+        qd = torch.zeros(k, NUM_JOINTS, device=dev)
+        if self.ref_states is not None:
+            use = torch.rand(k, generator=g, device=dev) < cfg.reference_init.probability
+            if use.any():
+                fr = self.ref_states.sample(int(use.sum()), g)
+                rs = self.ref_states
+                quat[use] = quat_mul(quat[use], rs.tilt[fr])
+                q[use], qd[use] = rs.joint_pos[fr], rs.joint_vel[fr]
+                z[use] = ground[use] + rs.height[fr]
+                lin[use] = quat_rotate(quat[use], rs.base_lin_vel[fr])
+                ang[use] = rs.base_ang_vel[fr]
+        b = self.backend
+        b.reset(ids)
+        qpos, qvel, ctrl = b.state("qpos"), b.state("qvel"), b.state("ctrl")
+        qpos[ids] = torch.cat([xy, z[:, None], quat, q], dim=-1).to(qpos.dtype)
+        qvel[ids] = torch.cat([lin, ang, qd], dim=-1).to(qvel.dtype)
+
+        # per-episode randomisation
+        if rc.friction:
+            randomization.friction(b.model_field("geom_friction"), self.nominal["geom_friction"], ids, rc, g)
+        if rc.base_mass:
+            randomization.base_mass(b.model_field("body_mass"), self.nominal["body_mass"], self.pelvis_id, ids, rc, g)
+        if rc.base_com:
+            randomization.base_com(b.model_field("body_ipos"), self.nominal["body_ipos"], self.torso_id, ids, rc, g)
+        if rc.pd_gains:
+            randomization.pd_gains(b.model_field("actuator_gainprm"), b.model_field("actuator_biasprm"), self.kp,
+                                   self.kd, ids, rc, g)
+        if rc.base_mass or rc.base_com:
+            b.model_changed(ids)
+        if rc.joint_offsets:
+            randomization.joint_offsets(self.joint_offsets, ids, rc, g)
+        if rc.actuator_delay:
+            randomization.actuator_delay(self.delay, ids, rc, g)
+        target = self.default_joint_pos + self.joint_offsets[ids]
+        ctrl[ids] = target.to(ctrl.dtype)
+        self.targets[ids] = target
+        b.forward(ids)
+
+        # buffers
+        self.episode_length_buf[ids] = 0
+        self.actions[ids] = 0
+        self.last_actions[ids] = 0
+        self.spawn_xy[ids] = xy
+        self.prev_base_xy[ids] = xy
+        self.prev_foot_xy[ids] = self._foot_xy()[ids]
+        self.air_time[ids] = 0
+        self.commanded_distance[ids] = 0
+        self.goal_index[ids] = 0
+        self.goal_reached[ids] = False
+        cc = cfg.commands
+        self.standing[ids] = torch.rand(k, generator=g, device=dev) < cc.standing_fraction
+        self.speed_limit[ids] = commands.sample_speed_limit(k, cc, g, dev)
+        self.resample_timer[ids] = commands.sample_resample_time(k, cc, g, dev)
+        self.push_timer[ids] = randomization.push_interval(k, rc, g, dev)
+        if self.depth_camera is not None:
+            self.depth_camera.reset(ids)
+        goal = self.tiles.goals[tile, 0, :2]
+        cmd = commands.goal_command(xy, yaw, goal, self.speed_limit[ids], cc)
+        self.command[ids] = torch.where(self.standing[ids, None], torch.zeros_like(cmd), cmd)
+
+    # ------------------------------------------------------------------ helpers for tests and tools
+    def inject_nan(self, env_id: int) -> None:
+        """Corrupt env ``env_id``'s state with a NaN (robustness tests)."""
+        self.backend.state("qvel")[env_id, 0] = float("nan")
+
+    def metrics_summary(self) -> dict:
+        """type -> row -> metric -> mean, over the episodes finished so far."""
+        return self.metrics.summary(self.tiles.type_names)
+
+    def close(self) -> None:
+        """Finish a recording in progress."""
+        if self.recorder is not None:
+            self.recorder.close()
+            self.recorder = None

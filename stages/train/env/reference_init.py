@@ -1,0 +1,72 @@
+"""Reference-state initialisation: start episodes from random frames of motion_retarget's
+motions.parquet (joint positions and velocities, root height, roll/pitch and base velocities),
+placed at the env's spawn point with the spawn's heading."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import torch
+
+_COLUMNS = {
+    "root_pos": ("root_pos", "root_position"),
+    "root_quat": ("root_quat", "root_quaternion", "root_rot"),
+    "joint_pos": ("joint_pos", "joint_position", "dof_pos"),
+    "joint_vel": ("joint_vel", "joint_velocity", "dof_vel"),
+    "base_lin_vel": ("base_lin_vel", "root_lin_vel"),
+    "base_ang_vel": ("base_ang_vel", "root_ang_vel"),
+}
+"""Field -> accepted column names (first found wins)."""
+
+
+class ReferenceStates:
+    """All frames of motions.parquet as tensors: root height, tilt, joint state, base-frame velocities."""
+
+    def __init__(self, path: str | Path, device: torch.device | str = "cpu"):
+        path = Path(path)
+        table = pq.read_table(path)
+        names = set(table.column_names)
+        cols: dict[str, np.ndarray] = {}
+        for field, options in _COLUMNS.items():
+            name = next((c for c in options if c in names), None)
+            if name is None:
+                raise ValueError(f"{path}: no column for {field} (tried {list(options)}; have {sorted(names)})")
+            cols[field] = np.asarray(table.column(name).to_pylist(), dtype=np.float64)
+        meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+        order = meta.get("quat_order", "wxyz")
+        if order not in ("wxyz", "xyzw"):
+            raise ValueError(f"{path}: schema metadata quat_order must be wxyz or xyzw, got {order!r}")
+        quat = cols["root_quat"] if order == "wxyz" else cols["root_quat"][:, [3, 0, 1, 2]]
+        shapes = {"root_pos": 3, "root_quat": 4, "joint_pos": 29, "joint_vel": 29, "base_lin_vel": 3, "base_ang_vel": 3}
+        for k, w in shapes.items():
+            if cols[k].ndim != 2 or cols[k].shape[1] != w:
+                raise ValueError(f"{path}: column {k} must hold {w} values per row, got shape {cols[k].shape}")
+        if len(quat) == 0:
+            raise ValueError(f"{path}: no frames")
+        f = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)  # noqa: E731
+        self.height = f(cols["root_pos"][:, 2])
+        """[F] root height above the ground (m)."""
+        w, x, y, z = quat.T
+        yaw = np.arctan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+        # strip the heading: q_tilt = q_yaw^-1 * q, so the frame can be turned to any spawn heading
+        hw, hz = np.cos(yaw / 2), -np.sin(yaw / 2)
+        tilt = np.stack([hw * w - hz * z, hw * x - hz * y, hw * y + hz * x, hw * z + hz * w], axis=1)
+        self.tilt = f(tilt / np.linalg.norm(tilt, axis=1, keepdims=True))
+        """[F, 4] root orientation without its heading."""
+        self.joint_pos = f(cols["joint_pos"])
+        """[F, 29]."""
+        self.joint_vel = f(cols["joint_vel"])
+        """[F, 29]."""
+        self.base_lin_vel = f(cols["base_lin_vel"])
+        """[F, 3] base frame."""
+        self.base_ang_vel = f(cols["base_ang_vel"])
+        """[F, 3] base frame."""
+
+    def __len__(self) -> int:
+        return int(self.height.shape[0])
+
+    def sample(self, n: int, generator: torch.Generator) -> torch.Tensor:
+        """[n] random frame indices."""
+        return torch.randint(0, len(self), (n,), generator=generator, device=self.height.device)

@@ -1,0 +1,53 @@
+"""The per-step quantities every MDP term reads, computed once per control step for all envs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+
+@dataclass
+class MdpState:
+    """Batched robot state after a control step; every tensor is ``[N, ...]`` float32."""
+
+    base_pos: torch.Tensor
+    """[N, 3] pelvis position (world)."""
+    base_quat: torch.Tensor
+    """[N, 4] pelvis orientation (w, x, y, z)."""
+    base_lin_vel: torch.Tensor
+    """[N, 3] pelvis linear velocity in the base frame."""
+    base_ang_vel: torch.Tensor
+    """[N, 3] pelvis angular velocity in the base frame."""
+    projected_gravity: torch.Tensor
+    """[N, 3] unit gravity direction in the base frame."""
+    joint_pos: torch.Tensor
+    """[N, 29] joint positions (rad)."""
+    joint_pos_rel: torch.Tensor
+    """[N, 29] joint positions minus the default pose."""
+    joint_vel: torch.Tensor
+    """[N, 29] joint velocities (rad/s)."""
+    joint_acc: torch.Tensor
+    """[N, 29] joint accelerations (rad/s^2) of the last physics step."""
+    torques: torch.Tensor
+    """[N, 29] actuator torques (N m) of the last physics step."""
+    action: torch.Tensor
+    """[N, 29] this step's action."""
+    last_action: torch.Tensor
+    """[N, 29] the previous step's action."""
+    command: torch.Tensor
+    """[N, 3] velocity command (vx, vy, yaw rate) in the base frame."""
+    foot_contact: torch.Tensor
+    """[N, 2] bool: foot touching the ground."""
+    foot_first_contact: torch.Tensor
+    """[N, 2] bool: foot touched down this step."""
+    foot_air_time: torch.Tensor
+    """[N, 2] air time (s) the foot had when it touched down (0 elsewhere)."""
+    foot_vel_xy: torch.Tensor
+    """[N, 2, 2] foot horizontal velocity (world)."""
+    contact_force: torch.Tensor
+    """[N, B] contact force magnitude (N) on each body of the model."""
+    terrain_height: torch.Tensor
+    """[N] terrain height under the pelvis."""
+    standing: torch.Tensor
+    """[N] bool: the command is a stand command."""
