@@ -1,0 +1,436 @@
+"""Joint PPO + AMP + future prediction on rsl-rl-lib (stages/train/algorithms)."""
+
+from __future__ import annotations
+
+import os
+import types
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+import torch.multiprocessing as mp
+from rsl_rl.models import MLPModel
+from tensordict import TensorDict
+
+from shared import amp_state
+from stages.train.algorithms import (
+    AmpDiscriminator,
+    AmpRolloutStorage,
+    JointPPO,
+    load_reference_motions,
+    prediction_loss,
+    prediction_targets,
+    style_reward,
+)
+from stages.train.models import ParkourFormerActor
+
+torch.set_num_threads(1)
+
+JOINT_AMPLITUDE = np.linspace(0.05, 0.6, 29)
+"""Per-joint amplitude of the synthetic reference gait: joints are told apart by it."""
+
+
+def motions_table(clips: int = 4, frames: int = 40, dt: float = 0.02, seed: int = 0) -> pa.Table:
+    """A motions.parquet-shaped table of smooth periodic clips (random phase per clip and joint)."""
+    rng = np.random.default_rng(seed)
+    clip_ids, times, states = [], [], []
+    for c in range(clips):
+        t = np.arange(frames) * dt
+        phase = rng.uniform(0, 2 * np.pi, 29)
+        q = JOINT_AMPLITUDE * np.sin(2 * np.pi * 1.5 * t[:, None] + phase)
+        qd = JOINT_AMPLITUDE * 2 * np.pi * 1.5 * np.cos(2 * np.pi * 1.5 * t[:, None] + phase)
+        g = np.tile([0.0, 0.0, -1.0], (frames, 1))
+        v = np.tile([0.6, 0.0, 0.0], (frames, 1)) + 0.05 * np.sin(2 * np.pi * 3.0 * t)[:, None]
+        w = np.zeros((frames, 3))
+        clip_ids += [f"clip_{c}"] * frames
+        times += list(t)
+        states += amp_state.amp_state(g, q, qd, v, w).astype(np.float32).tolist()
+    return pa.table({
+        "clip_id": clip_ids,
+        "time": times,
+        "amp_state": pa.array(states, type=pa.list_(pa.float32(), amp_state.AMP_DIM)),
+    })
+
+
+def shuffle_joints(windows: torch.Tensor, perm: torch.Tensor) -> torch.Tensor:
+    """Permute joint positions and velocities (same permutation) inside AMP windows [B, T, 67]."""
+    out = windows.clone()
+    for name in ("joint_pos", "joint_vel"):
+        s = amp_state.SLICES[name]
+        out[..., s] = windows[..., s][..., perm]
+    return out
+
+
+# ------------------------------------------------------------------ reference motions
+def test_reference_windows_stay_inside_one_clip(tmp_path):
+    # Encode (clip, frame) in the state so every sampled window can be checked.
+    rows = {"clip_id": [], "time": [], "amp_state": []}
+    for clip, frames in (("a", 12), ("b", 5), ("c", 30)):  # "b" is shorter than a window
+        for i in range(frames):
+            state = np.zeros(67, dtype=np.float32)
+            state[0], state[1] = ord(clip), i
+            rows["clip_id"].append(clip)
+            rows["time"].append(i * 0.02)
+            rows["amp_state"].append(state.tolist())
+    order = np.random.default_rng(0).permutation(len(rows["time"]))  # rows arrive unsorted
+    table = pa.table({k: [v[i] for i in order] for k, v in rows.items()})
+    path = tmp_path / "motions.parquet"
+    pq.write_table(table, path)
+    ref = load_reference_motions(path, window=10, frame_dt=0.02)
+    assert ref.num_clips == 2 and ref.num_windows == (12 - 9) + (30 - 9)
+    windows = ref.sample(2000, generator=torch.Generator().manual_seed(0))
+    assert windows.shape == (2000, 10, 67)
+    assert bool((windows[:, :, 0] == windows[:, :1, 0]).all())  # one clip per window
+    assert bool((windows[:, 1:, 1] - windows[:, :-1, 1] == 1).all())  # consecutive frames
+    assert set(windows[:, 0, 0].unique().tolist()) == {ord("a"), ord("c")}
+
+
+def test_reference_motions_reject_bad_tables(tmp_path):
+    good = motions_table(clips=1, frames=12)
+    with pytest.raises(ValueError, match="missing column 'clip_id'"):
+        load_reference_motions(good.drop_columns(["clip_id"]))
+    wrong_width = good.set_column(2, "amp_state", pa.array([[0.0] * 66] * 12, type=pa.list_(pa.float32(), 66)))
+    with pytest.raises(ValueError, match="66 values, expected 67"):
+        load_reference_motions(wrong_width)
+    with pytest.raises(ValueError, match="frame spacing"):
+        load_reference_motions(motions_table(clips=1, frames=12, dt=1 / 30), frame_dt=0.02)
+    with pytest.raises(ValueError, match="no clip has 10 frames"):
+        load_reference_motions(motions_table(clips=2, frames=9))
+    renamed = good.rename_columns(["clip", "t", "s"])
+    assert load_reference_motions(renamed, clip_column="clip", time_column="t", state_column="s").num_windows == 3
+    with pytest.raises(FileNotFoundError, match="missing.parquet"):
+        load_reference_motions(tmp_path / "missing.parquet")
+
+
+# ------------------------------------------------------------------ L_pred
+def test_prediction_targets_and_mask():
+    # T = 4 steps, 2 envs, D = 1: next_states[t] = s_{t+1} (amp_terminal).
+    next_states = torch.tensor([[[1.0], [10.0]], [[2.0], [20.0]], [[3.0], [30.0]], [[4.0], [40.0]]])
+    dones = torch.tensor([[0, 0], [1, 0], [0, 0], [0, 1]])  # env 0 ends at step 1, env 1 at step 3
+    targets, mask = prediction_targets(next_states, dones, horizon=2)
+    assert targets.shape == (4, 2, 2, 1) and mask.shape == (4, 2, 2)
+    torch.testing.assert_close(targets[:3, :, :, 0], torch.tensor(
+        [[[1.0, 2.0], [10.0, 20.0]], [[2.0, 3.0], [20.0, 30.0]], [[3.0, 4.0], [30.0, 40.0]]]))
+    # env 0: the terminal frame (reached by step 1) is valid; the frame after it is not.
+    torch.testing.assert_close(mask[:, 0], torch.tensor([[1.0, 1.0], [1.0, 0.0], [1.0, 1.0], [1.0, 0.0]]))
+    # env 1: the last step's second frame lies past the rollout.
+    torch.testing.assert_close(mask[:, 1], torch.tensor([[1.0, 1.0], [1.0, 1.0], [1.0, 1.0], [1.0, 0.0]]))
+    # Inclusive variant: the terminal frame is masked too.
+    _, strict = prediction_targets(next_states, dones, horizon=2, mask_terminal_frame=True)
+    torch.testing.assert_close(strict[:, 0], torch.tensor([[1.0, 0.0], [0.0, 0.0], [1.0, 1.0], [1.0, 0.0]]))
+    torch.testing.assert_close(strict[:, 1], torch.tensor([[1.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]))
+
+
+def test_prediction_loss_mask_and_advantage_weights():
+    predicted = torch.tensor([[[1.0, 0.0], [0.0, 0.0]], [[0.0, 2.0], [3.0, 0.0]]])  # [B=2, H=2, D=2]
+    targets = torch.zeros(2, 2, 2)
+    mask = torch.tensor([[1.0, 0.0], [1.0, 1.0]])
+    advantages = torch.tensor([[0.5], [-1.0]])
+    # sample 0 (A > 0, w = 1): frame 0 -> 1; sample 1 (A < 0, w = 3): frames -> 4 + 9; |M| = 3.
+    loss = prediction_loss(predicted, targets, mask, advantages, negative_weight=3.0)
+    torch.testing.assert_close(loss, torch.tensor((1.0 + 3.0 * 13.0) / 3.0))
+    # A masked frame's error does not count.
+    predicted_bad = predicted.clone()
+    predicted_bad[0, 1] = 100.0
+    torch.testing.assert_close(prediction_loss(predicted_bad, targets, mask, advantages, 3.0), loss)
+
+
+def test_prediction_gradients_reach_the_head_and_skip_masked_frames():
+    torch.manual_seed(0)
+    obs = TensorDict({"policy": torch.randn(4, 768), "depth": torch.rand(4, 1, 18, 32)}, batch_size=[4])
+    actor = ParkourFormerActor(obs, {"actor": ["policy", "depth"]}, "actor", 29)
+    actor(obs)
+    predicted = actor.predicted_states
+    predicted.retain_grad()
+    mask = torch.tensor([[1.0, 1.0], [1.0, 0.0], [0.0, 0.0], [1.0, 1.0]])
+    loss = prediction_loss(predicted, torch.randn(4, 2, 67), mask, torch.randn(4), 2.0)
+    loss.backward()
+    grad = predicted.grad
+    assert bool((grad[mask == 0] == 0).all())
+    assert bool((grad[mask == 1].abs().sum(-1) > 0).all())
+    for name, p in actor.prediction_head.named_parameters():
+        assert p.grad is not None and p.grad.abs().sum() > 0, name
+    # L_pred alone never touches the action head.
+    assert all(p.grad is None for p in actor.action_head.parameters())
+
+
+# ------------------------------------------------------------------ discriminator
+def test_style_reward_formula():
+    d = torch.tensor([1.0, 0.0, -1.0, 3.0, 2.0])
+    torch.testing.assert_close(style_reward(d), torch.tensor([1.0, 0.75, 0.0, 0.0, 0.75]))
+
+
+def test_discriminator_separates_reference_from_shuffled_joints():
+    torch.manual_seed(0)
+    ref = load_reference_motions(motions_table(clips=6, frames=60, seed=1), window=10)
+    mean, std = ref.frame_mean_std()
+    disc = AmpDiscriminator(10, 67, (1024, 512), "relu", mean, std)
+    opt = torch.optim.AdamW(disc.parameters(), lr=1e-4, weight_decay=3e-4)
+    perm = torch.randperm(29)
+    for _ in range(250):
+        real = ref.sample(64)
+        fake = shuffle_joints(ref.sample(64), perm)
+        loss = disc.loss(real, fake, grad_penalty_coef=5.0)["loss"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        real, fake = ref.sample(512), shuffle_joints(ref.sample(512), perm)
+        d_real, d_fake = disc(real), disc(fake)
+    assert d_real.mean() > 0.5 and d_fake.mean() < -0.5
+    assert (d_real > 0).float().mean() > 0.95 and (d_fake < 0).float().mean() > 0.95
+    assert disc.style_reward(real).mean() > disc.style_reward(fake).mean() + 0.5
+
+
+def test_generator_term_moves_predictions_not_discriminator():
+    torch.manual_seed(0)
+    disc = AmpDiscriminator(10, 67, (64, 32))
+    history = torch.randn(5, 8, 67)
+    predicted = torch.randn(5, 2, 67, requires_grad=True)
+    disc.generator_loss(torch.cat([history, predicted], dim=1)).backward()
+    assert predicted.grad is not None and predicted.grad.abs().sum() > 0
+
+
+# ------------------------------------------------------------------ full JointPPO
+NUM_ENVS, STEPS = 12, 6
+
+
+def make_obs(seed: int) -> TensorDict:
+    """One env step's observations in the train env contract's shapes."""
+    g = torch.Generator().manual_seed(seed)
+    return TensorDict(
+        {
+            "policy": torch.randn(NUM_ENVS, 8 * 96, generator=g),
+            "depth": torch.rand(NUM_ENVS, 1, 18, 32, generator=g),
+            "height_scan": torch.randn(NUM_ENVS, 33, generator=g),
+            "amp": 0.3 * torch.randn(NUM_ENVS, 8 * 67, generator=g),
+            "critic": torch.randn(NUM_ENVS, 99, generator=g),
+        },
+        batch_size=[NUM_ENVS],
+    )
+
+
+def runner_cfg(actor_class: str, motion_file: str, actor_kwargs: dict | None = None, **alg) -> dict:
+    """The train_cfg dict rsl-rl's OnPolicyRunner hands to construct_algorithm."""
+    return {
+        "num_steps_per_env": STEPS,
+        "obs_groups": {"actor": ["policy", "depth"], "critic": ["critic", "height_scan"], "amp": ["amp"]},
+        "algorithm": {
+            "class_name": "stages.train.algorithms.joint_ppo:JointPPO",
+            "num_learning_epochs": 2,
+            "num_mini_batches": 2,
+            "learning_rate": 1e-3,
+            "amp_cfg": {"motion_file": motion_file, "hidden_dims": [128, 64], **alg.pop("amp_cfg", {})},
+            "prediction_cfg": alg.pop("prediction_cfg", {}),
+            **alg,
+        },
+        "actor": {"class_name": actor_class, **(actor_kwargs or {})},
+        "critic": {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": [64, 64], "obs_normalization": True},
+        "multi_gpu": None,
+    }
+
+
+ENV = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=29)
+"""What construct_algorithm reads from a VecEnv."""
+
+
+@pytest.fixture(scope="module")
+def motion_file(tmp_path_factory) -> str:
+    path = tmp_path_factory.mktemp("motions") / "motions.parquet"
+    pq.write_table(motions_table(), path)
+    return str(path)
+
+
+def rollout(alg: JointPPO, seed: int = 0) -> None:
+    """Fill the storage from random env outputs of the right shapes, then compute returns."""
+    g = torch.Generator().manual_seed(seed)
+    obs = make_obs(seed)
+    with torch.inference_mode():
+        for step in range(STEPS):
+            alg.act(obs)
+            next_obs = make_obs(seed * 100 + step + 1)
+            dones = torch.rand(NUM_ENVS, generator=g) < 0.2
+            extras = {"time_outs": torch.zeros(NUM_ENVS, dtype=torch.bool),
+                      "amp_terminal": 0.3 * torch.randn(NUM_ENVS, 67, generator=g)}
+            alg.process_env_step(next_obs, torch.randn(NUM_ENVS, generator=g), dones, extras)
+            obs = next_obs
+        alg.compute_returns(obs)
+
+
+@pytest.mark.parametrize("class_name", [
+    "stages.train.models.parkourformer:ParkourFormerActor",
+    "stages.train.models.baselines:MLPActor",
+    "stages.train.models.baselines:MoEActor",
+    "stages.train.models.baselines:TransformerActor",
+])
+def test_model_swap_by_config(class_name, motion_file):
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(class_name, motion_file), "cpu")
+    assert type(alg.actor).__name__ == class_name.rsplit(":", 1)[1]
+    assert isinstance(alg.critic, MLPModel) and isinstance(alg.storage, AmpRolloutStorage)
+    assert alg.predicts == (class_name.endswith("ParkourFormerActor"))
+    actions = alg.act(make_obs(1))
+    assert actions.shape == (NUM_ENVS, 29)
+
+
+@pytest.mark.parametrize("class_name", [
+    "stages.train.models.parkourformer:ParkourFormerActor",
+    "stages.train.models.baselines:MLPActor",
+])
+def test_full_update_on_synthetic_rollout(class_name, motion_file):
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(class_name, motion_file), "cpu")
+    groups = {"actor": alg.actor, "critic": alg.critic, "discriminator": alg.discriminator}
+    if alg.predicts:
+        groups["prediction_head"] = alg.actor.prediction_head
+    before = {name: [p.detach().clone() for p in m.parameters()] for name, m in groups.items()}
+
+    rollout(alg)
+    task_rewards = alg.storage.rewards.clone()
+    assert 0.0 <= alg.style_reward_mean <= 1.0
+    losses = alg.update()
+
+    expected = {"surrogate", "value", "entropy", "amp", "amp_grad_penalty", "disc_reference", "disc_policy",
+                "style_reward", "prediction_valid_fraction"}
+    if alg.predicts:
+        expected |= {"prediction", "prediction_generator"}
+    assert expected <= set(losses)
+    assert all(np.isfinite(v) for v in losses.values()), losses
+    assert 0.0 < losses["prediction_valid_fraction"] <= 1.0
+    for name, module in groups.items():
+        moved = [not torch.equal(a, b) for a, b in zip(before[name], module.parameters(), strict=True)]
+        assert all(moved), f"{name}: {moved.count(False)} of {len(moved)} parameter tensors did not change"
+    assert torch.isfinite(task_rewards).all()
+    assert alg.storage.step == 0  # cleared for the next rollout
+
+
+def test_style_reward_is_added_before_returns(motion_file):
+    torch.manual_seed(0)
+    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file,
+                     amp_cfg={"style_reward_weight": 0.5})
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    g = torch.Generator().manual_seed(3)
+    obs = make_obs(0)
+    task = []
+    with torch.inference_mode():
+        for step in range(STEPS):
+            alg.act(obs)
+            obs = make_obs(step + 1)
+            rewards = torch.randn(NUM_ENVS, generator=g)
+            task.append(rewards)
+            alg.process_env_step(obs, rewards, torch.zeros(NUM_ENVS, dtype=torch.bool),
+                                 {"amp_terminal": torch.randn(NUM_ENVS, 67, generator=g)})
+        style = alg.rollout_style_reward()
+        alg.compute_returns(obs)
+    torch.testing.assert_close(alg.storage.rewards.squeeze(-1), torch.stack(task) + 0.5 * style)
+    # The style reward scores [s_{t-7..t}; ŝ] with the ŝ of the rollout forward pass.
+    window = torch.cat([alg.storage.amp_history()[2, 3], alg.storage.predicted_states[2, 3]], dim=0)
+    torch.testing.assert_close(style[2, 3], alg.discriminator.style_reward(window.unsqueeze(0))[0])
+
+
+@pytest.mark.parametrize("grad_to_prediction", [True, False])
+def test_discriminator_gradient_to_prediction_head_is_a_switch(grad_to_prediction, motion_file):
+    # With no L_pred and an action head blind to ŝ, only the generator term can move the prediction head.
+    torch.manual_seed(0)
+    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file,
+                     actor_kwargs={"future_to_action": False},
+                     amp_cfg={"grad_to_prediction": grad_to_prediction, "loss_coef": 1.0},
+                     prediction_cfg={"loss_coef": 0.0})
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    head_before = [p.detach().clone() for p in alg.actor.prediction_head.parameters()]
+    rollout(alg)
+    losses = alg.update()
+    moved = any(not torch.equal(a, b) for a, b in zip(head_before, alg.actor.prediction_head.parameters(),
+                                                       strict=True))
+    assert moved == grad_to_prediction
+    assert ("prediction_generator" in losses) == grad_to_prediction
+    assert np.isfinite(losses["prediction"])  # still logged with c2 = 0
+
+
+def test_checkpoint_roundtrip_with_weights_only(motion_file, tmp_path):
+    torch.manual_seed(0)
+    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file)
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    rollout(alg)
+    alg.update()
+    path = tmp_path / "model.pt"
+    torch.save({**alg.save(), "iter": 1, "infos": None}, path)
+    loaded = torch.load(path, weights_only=True)
+
+    torch.manual_seed(1)
+    fresh = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
+        "stages.train.models.parkourformer:ParkourFormerActor", motion_file), "cpu")
+    assert fresh.load(loaded, None, strict=True)
+    for a, b in ((alg.actor, fresh.actor), (alg.critic, fresh.critic), (alg.discriminator, fresh.discriminator)):
+        for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
+            assert torch.equal(x, y), name
+    assert fresh.disc_optimizer.state_dict()["state"].keys() == alg.disc_optimizer.state_dict()["state"].keys()
+    # Resume: the next update runs from the loaded state.
+    rollout(fresh, seed=5)
+    assert all(np.isfinite(v) for v in fresh.update().values())
+
+
+def test_env_contract_errors(motion_file):
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
+        "stages.train.models.baselines:MLPActor", motion_file), "cpu")
+    obs = make_obs(1)
+    with torch.inference_mode():
+        alg.act(obs)
+        with pytest.raises(KeyError, match="amp_terminal"):
+            alg.process_env_step(obs, torch.zeros(NUM_ENVS), torch.zeros(NUM_ENVS), {})
+        with pytest.raises(ValueError, match=r"amp_terminal.*\(12, 66\)"):
+            alg.process_env_step(obs, torch.zeros(NUM_ENVS), torch.zeros(NUM_ENVS),
+                                 {"amp_terminal": torch.zeros(NUM_ENVS, 66)})
+    with pytest.raises(Exception, match="algorithm.amp_cfg.grad_penalty_coef"):
+        JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
+            "stages.train.models.baselines:MLPActor", motion_file, amp_cfg={"grad_penalty_coef": -1.0}), "cpu")
+
+
+# ------------------------------------------------------------------ multi-GPU reduction (gloo on CPU)
+def _reduce_worker(rank: int, world: int, port: int, motion_file: str, queue) -> None:
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    torch.set_num_threads(1)
+    torch.distributed.init_process_group("gloo", rank=rank, world_size=world)
+    try:
+        torch.manual_seed(0)  # identical weights on both ranks
+        obs = make_obs(0)
+        groups = {"actor": ["policy", "depth"], "critic": ["critic"]}
+        actor = ParkourFormerActor(obs, groups, "actor", 29, num_layers=1, token_dim=32, ffn_hidden_dim=32,
+                                   context_dim=8, prediction_hidden_dims=(32,), action_hidden_dims=(32,))
+        critic = MLPModel(obs, groups, "critic", 1, hidden_dims=[16])
+        storage = AmpRolloutStorage(NUM_ENVS, STEPS, obs, [29], "amp")
+        alg = JointPPO(actor, critic, storage, amp_cfg={"motion_file": motion_file, "hidden_dims": [16]},
+                       multi_gpu_cfg={"global_rank": rank, "local_rank": rank, "world_size": world})
+        for p in alg.actor.parameters():
+            p.grad = torch.full_like(p, float(rank + 1))
+        for p in chain_params(alg.critic, alg.discriminator):
+            p.grad = torch.full_like(p, 10.0 * (rank + 1))
+        alg.reduce_parameters()
+        head = torch.cat([p.grad.flatten() for p in alg.actor.prediction_head.parameters()])
+        disc = torch.cat([p.grad.flatten() for p in alg.discriminator.parameters()])
+        queue.put((rank, head.min().item(), head.max().item(), disc.min().item(), disc.max().item()))
+    finally:
+        torch.distributed.destroy_process_group()
+
+
+def chain_params(*modules):
+    for m in modules:
+        yield from m.parameters()
+
+
+def test_multi_gpu_reduction_covers_prediction_head_and_discriminator(motion_file):
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    port = 29500 + os.getpid() % 1000
+    procs = [ctx.Process(target=_reduce_worker, args=(r, 2, port, motion_file, queue)) for r in range(2)]
+    for p in procs:
+        p.start()
+    results = sorted(queue.get(timeout=120) for _ in procs)
+    for p in procs:
+        p.join(timeout=60)
+        assert p.exitcode == 0
+    for _, head_min, head_max, disc_min, disc_max in results:
+        assert head_min == head_max == pytest.approx(1.5)  # mean of 1 and 2
+        assert disc_min == disc_max == pytest.approx(15.0)  # mean of 10 and 20
