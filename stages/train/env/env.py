@@ -49,6 +49,7 @@ from stages.train.env.rotations import quat_from_yaw, quat_mul, quat_rotate, qua
 from stages.train.env.state import MdpState
 from stages.train.env.tiles import TileTable, flat_grid, load_tiles
 
+
 @contextlib.contextmanager
 def torch_threads(n: int):
     """Run the block with ``n`` torch intra-op threads, then restore the caller's count."""
@@ -275,6 +276,7 @@ class ParkourEnv(VecEnv):
         self.prev_base_xy = base_xy
         self.prev_foot_xy = self._foot_xy()
         self._update_commands(base_xy, yaw_of(s.base_quat))
+        s.command = self.command  # the observation carries the command for the next decision
         self._push()
 
         amp_terminal = observations.amp_frame(s)
@@ -319,7 +321,7 @@ class ParkourEnv(VecEnv):
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
 
     def _update_commands(self, base_xy: torch.Tensor, base_yaw: torch.Tensor) -> None:
-        cc, n, dev = self.cfg.commands, self.num_envs, self.device
+        cc, dev = self.cfg.commands, self.device
         self.resample_timer -= self.dt
         due = (self.resample_timer <= 0).nonzero(as_tuple=False).flatten()
         if len(due):

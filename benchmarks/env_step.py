@@ -1,0 +1,74 @@
+"""Control steps/s of the G1 parkour env at 64, 256 and 1024 envs, proprioception only and with
+depth, each beside the raw batched physics rate (mujoco.batch.Batch.step of the same model and
+env count, 4 physics steps per control step) measured in the same run.
+
+Writes artifacts/bench/env_step.json: steps_per_s_{proprio,depth}_<N>, raw_steps_per_s_<N>,
+ratio_proprio_vs_raw_<N> (target >= 0.6 at 256), ratio_depth_overhead_<N> (extra time of the
+depth step over the proprio step, target <= 0.25 at 256). Each figure is the best of a few
+repeats (the machine is shared; the best run is the least disturbed one).
+Usage: python benchmarks/env_step.py [--envs 64 256 1024] [--steps 20]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from shared.config import build  # noqa: E402
+from stages.train.env import EnvConfig, ParkourEnv  # noqa: E402
+
+
+def best_rate(fn, n_envs: int, steps: int, repeats: int) -> float:
+    """Best control steps/s (env-steps summed over envs) of ``steps`` calls of fn over ``repeats``."""
+    fn()
+    best = 0.0
+    for _ in range(repeats):
+        t = time.perf_counter()
+        for _ in range(steps):
+            fn()
+        best = max(best, n_envs * steps / (time.perf_counter() - t))
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--envs", type=int, nargs="+", default=[64, 256, 1024])
+    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--nthread", type=int, default=0)
+    ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/env_step.json")
+    args = ap.parse_args()
+    out: dict[str, float] = {}
+    for n in args.envs:
+        rates = {}
+        for mode in ("proprio", "depth"):
+            cfg = build(EnvConfig, {"num_envs": n, "nthread": args.nthread, "depth": {"enabled": mode == "depth"}})
+            env = ParkourEnv(cfg)
+            actions = torch.zeros(n, env.num_actions)
+            rates[mode] = best_rate(lambda env=env, a=actions: env.step(a), n, args.steps, args.repeats)
+            if mode == "proprio":
+                batch = env.backend.batch
+                rates["raw"] = best_rate(lambda b=batch: b.step(nstep=env.decimation), n, args.steps, args.repeats)
+            env.close()
+        out[f"steps_per_s_proprio_{n}"] = round(rates["proprio"], 1)
+        out[f"steps_per_s_depth_{n}"] = round(rates["depth"], 1)
+        out[f"raw_steps_per_s_{n}"] = round(rates["raw"], 1)
+        out[f"ratio_proprio_vs_raw_{n}"] = round(rates["proprio"] / rates["raw"], 3)
+        out[f"ratio_depth_overhead_{n}"] = round(rates["proprio"] / rates["depth"] - 1.0, 3)
+        print({k: v for k, v in out.items() if k.endswith(f"_{n}")}, flush=True)
+    out["num_threads"] = float(torch.get_num_threads())
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,321 @@
+"""Tests of the batched G1 parkour env (stages/train/env)."""
+
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+from rsl_rl.env import VecEnv
+
+from shared import amp_state as amp
+from shared import policy_obs as pobs
+from shared.config import ConfigError, build
+from shared.g1 import DEFAULT_JOINT_POS
+from shared.heightfield import Heightfield
+from stages.train.env import EnvConfig, ParkourEnv, curriculum, rewards
+from stages.train.env.config import RewardConfig
+from stages.train.env.state import MdpState
+from stages.train.env.tiles import load_tiles
+
+torch.set_num_threads(1)
+
+QUIET = {"randomization": {k: False for k in ("friction", "base_mass", "base_com", "pd_gains", "joint_offsets",
+                                              "pushes", "actuator_delay")} | {"reset_joint_pos": 0.0,
+                                                                              "reset_base_vel": 0.0},
+         "observations": {"noise": False}, "depth": {"noise": {"level": 0.0}},
+         "terrain": {"spawn_xy_noise": 0.0, "spawn_yaw_noise": 0.0}, "commands": {"standing_fraction": 0.0}}
+
+
+def make_env(n: int = 4, **over) -> ParkourEnv:
+    cfg = dict(QUIET, num_envs=n, nthread=2)
+    for k, v in over.items():
+        cfg[k] = (cfg.get(k, {}) | v) if isinstance(v, dict) else v
+    return ParkourEnv(build(EnvConfig, cfg))
+
+
+@pytest.fixture(scope="module")
+def env4() -> ParkourEnv:
+    return make_env(4)
+
+
+def test_vecenv_interface_and_obs_dims(env4: ParkourEnv) -> None:
+    env = env4
+    assert isinstance(env, VecEnv)
+    assert env.num_envs == 4 and env.num_actions == 29 and env.max_episode_length == 1000
+    assert env.episode_length_buf.shape == (4,) and env.device == torch.device("cpu") and env.cfg is not None
+    obs = env.get_observations()
+    assert obs["policy"].shape == (4, 8 * 96) and obs["critic"].shape == (4, 99)
+    assert obs["amp"].shape == (4, 8 * 67) and obs["depth"].shape == (4, 1, 18, 32)
+    assert obs["height_scan"].shape == (4, 17 * 11)
+    assert all(v.dtype == torch.float32 for v in obs.values())
+    obs, rew, dones, extras = env.step(torch.zeros(4, 29))
+    assert rew.shape == (4,) and dones.shape == (4,) and dones.dtype == torch.bool
+    assert extras["time_outs"].shape == (4,) and extras["time_outs"].dtype == torch.bool
+    assert isinstance(extras["log"], dict) and extras["amp_terminal"].shape == (4, 67)
+    alive = ~dones
+    # the terminal AMP state equals the newest AMP frame for envs that did not reset
+    assert torch.allclose(extras["amp_terminal"][alive], obs["amp"][alive, -67:])
+    assert 0.0 <= float(obs["depth"].min()) and float(obs["depth"].max()) <= 1.0
+
+
+def test_obs_order_matches_paper(env4: ParkourEnv) -> None:
+    env = env4
+    a = torch.full((4, 29), 0.1)
+    obs, *_ = env.step(a)
+    frame = obs["policy"][:, -96:]  # newest frame of the history (oldest first)
+    s = env._read_state()
+    sl = pobs.SLICES
+    assert list(sl) == ["base_ang_vel", "projected_gravity", "velocity_command", "joint_pos", "joint_vel", "last_action"]
+    assert torch.allclose(frame[:, sl["base_ang_vel"]], s.base_ang_vel * 0.25, atol=1e-5)
+    assert torch.allclose(frame[:, sl["projected_gravity"]], s.projected_gravity, atol=1e-6)
+    assert torch.allclose(frame[:, sl["velocity_command"]], env.command, atol=1e-6)
+    assert torch.allclose(frame[:, sl["joint_pos"]], s.joint_pos - torch.as_tensor(DEFAULT_JOINT_POS, dtype=torch.float32),
+                          atol=1e-5)
+    assert torch.allclose(frame[:, sl["joint_vel"]], s.joint_vel * 0.05, atol=1e-5)
+    assert torch.allclose(frame[:, sl["last_action"]], a, atol=1e-6)
+    assert torch.allclose(obs["critic"][:, :96], frame, atol=1e-6)
+    assert torch.allclose(obs["critic"][:, 96:], s.base_lin_vel, atol=1e-6)
+    parts = amp.split(obs["amp"][:, -67:])
+    assert torch.allclose(parts["projected_gravity"], s.projected_gravity, atol=1e-6)
+    assert torch.allclose(parts["joint_vel"], s.joint_vel * amp.JOINT_VEL_SCALE, atol=1e-5)
+    assert torch.allclose(parts["base_lin_vel"], s.base_lin_vel, atol=1e-6)
+    assert torch.allclose(obs["policy"][:, -2 * 96:-96], env.policy_history.buf[:, -2])  # previous frame before
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    "shared/g1's model with the FACTS §1 PD gains is passively unstable in the default pose: with zero "
+    "action (targets = default pose) it tips forward about the ankles and falls after ~1.5 s, in the env "
+    "and in a bare mj_step loop of build_mujoco_model() alike; reported to the G1 owner"))
+def test_default_pose_zero_action_stands_5s() -> None:
+    env = make_env(2)
+    z = []
+    for _ in range(250):  # 5 s at 50 Hz
+        _, _, dones, _ = env.step(torch.zeros(2, 29))
+        assert not dones.any(), "robot fell (terminated) before 5 s"
+        z.append(env.backend.state("qpos")[:, 2].clone())
+    assert float(torch.stack(z).min()) > 0.6
+
+
+def test_each_env_spawns_on_its_own_tile() -> None:
+    env = make_env(8, terrain={"flat_rows": 2, "flat_cols": 4, "spawn_xy_noise": 0.1, "spawn_yaw_noise": 0.3},
+                   curriculum={"max_init_level": 1})
+    xy = env.backend.state("qpos")[:, :2].float()
+    tile = env.tile
+    assert torch.equal(tile, env.tiles.grid[env.level, env.col])
+    b = env.tiles.bounds[tile]
+    inside = (xy[:, 0] > b[:, 0]) & (xy[:, 0] < b[:, 1]) & (xy[:, 1] > b[:, 2]) & (xy[:, 1] < b[:, 3])
+    assert inside.all()
+    assert ((xy - env.tiles.spawn[tile, :2]).abs() <= 0.1 + 1e-5).all()
+    assert len(set(env.col.tolist())) == 4  # envs are spread over the type columns
+
+
+def _state(n: int = 3, **over) -> MdpState:
+    z = lambda *s: torch.zeros(n, *s)  # noqa: E731
+    base = dict(base_pos=z(3), base_quat=torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1), base_lin_vel=z(3),
+                base_ang_vel=z(3), projected_gravity=torch.tensor([[0.0, 0, -1]]).repeat(n, 1), joint_pos=z(29),
+                joint_pos_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29), action=z(29),
+                last_action=z(29), command=z(3), foot_contact=torch.zeros(n, 2, dtype=torch.bool),
+                foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_vel_xy=z(2, 2),
+                contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool))
+    return MdpState(**(base | over))
+
+
+def test_sign_of_every_reward_term() -> None:
+    cfg = RewardConfig()
+    n = 3
+    extra = {"terminated": torch.zeros(n, dtype=torch.bool), "soft_lower": -torch.ones(29), "soft_upper": torch.ones(29),
+             "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0}
+    on = {  # a state in which each term is active
+        "track_lin_vel": _state(command=torch.tensor([[0.5, 0, 0]]).repeat(n, 1),
+                                base_lin_vel=torch.tensor([[0.5, 0, 0]]).repeat(n, 1)),
+        "track_ang_vel": _state(),
+        "alive": _state(),
+        "feet_air_time": _state(foot_first_contact=torch.ones(n, 2, dtype=torch.bool),
+                                foot_air_time=torch.full((n, 2), 0.8)),
+        "feet_slide": _state(foot_contact=torch.ones(n, 2, dtype=torch.bool), foot_vel_xy=torch.ones(n, 2, 2)),
+        "flat_orientation": _state(projected_gravity=torch.tensor([[0.3, 0, -0.95]]).repeat(n, 1)),
+        "action_rate": _state(action=torch.ones(n, 29)),
+        "joint_limits": _state(joint_pos=torch.full((n, 29), 1.5)),
+        "torques": _state(torques=torch.full((n, 29), 10.0)),
+        "joint_acc": _state(joint_acc=torch.full((n, 29), 100.0)),
+        "undesired_contacts": _state(contact_force=torch.full((n, 31), 50.0)),
+        "stand_still": _state(joint_pos_rel=torch.full((n, 29), 0.2), standing=torch.ones(n, dtype=torch.bool)),
+    }
+    positive = {"track_lin_vel", "track_ang_vel", "alive", "feet_air_time"}
+    assert set(on) == set(rewards.TERMS) == set(cfg.weights())
+    for name, s in on.items():
+        _, parts = rewards.compute(s, cfg, extra, 0.02)
+        value = parts[name]
+        expected = 1.0 if name in positive else -1.0
+        assert (torch.sign(value) == expected).all(), f"{name}: {value}"
+        # and the inactive state gives nothing for penalties
+        if name not in positive:
+            _, quiet = rewards.compute(_state(), cfg, extra, 0.02)
+            assert torch.all(quiet[name] == 0), name
+    # a short step (air time below the threshold) is penalised, a dead env gets no alive bonus
+    short = _state(foot_first_contact=torch.ones(n, 2, dtype=torch.bool), foot_air_time=torch.full((n, 2), 0.2))
+    assert (rewards.compute(short, cfg, extra, 0.02)[1]["feet_air_time"] < 0).all()
+    dead = extra | {"terminated": torch.ones(n, dtype=torch.bool)}
+    assert (rewards.compute(_state(), cfg, dead, 0.02)[1]["alive"] == 0).all()
+
+
+def test_nan_in_one_env_resets_only_that_env(tmp_path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log to the working directory
+    env = make_env(4)
+    for _ in range(3):
+        env.step(torch.zeros(4, 29))
+    before = env.episode_length_buf.clone()
+    env.inject_nan(2)
+    obs, rew, dones, extras = env.step(torch.zeros(4, 29))
+    assert dones.tolist() == [False, False, True, False]
+    assert extras["log"]["/env/unstable_resets"] == 1.0 and env.unstable_total == 1
+    assert not extras["time_outs"][2]
+    assert env.episode_length_buf[2] == 0 and torch.equal(env.episode_length_buf[[0, 1, 3]], before[[0, 1, 3]] + 1)
+    assert torch.isfinite(env.backend.state("qpos")).all() and torch.isfinite(rew).all()
+    assert all(torch.isfinite(v).all() for v in obs.values())
+    obs, rew, dones, _ = env.step(torch.zeros(4, 29))
+    assert not dones.any()
+
+
+def test_curriculum_promotion_and_demotion() -> None:
+    g = torch.Generator().manual_seed(0)
+    level = torch.tensor([1, 1, 1, 1, 9, 0])
+    walked = torch.tensor([5.0, 0.1, 2.0, 0.2, 6.0, 0.0])
+    commanded = torch.tensor([4.0, 4.0, 1.0, 4.0, 4.0, 4.0])
+    success = torch.tensor([False, False, False, True, False, False])
+    standing = torch.zeros(6, dtype=torch.bool)
+    new = curriculum.update_levels(level, walked, commanded, success, standing, 8.0, 0.5, 0.5, 10, g)
+    assert new[0] == 2  # walked more than half the tile: promoted
+    assert new[1] == 0  # walked less than half the commanded distance: demoted
+    assert new[2] == 1  # neither
+    assert new[3] == 2  # reached its goal: promoted
+    assert 0 <= new[4] < 10  # past the last row: a random row
+    assert new[5] == 0  # never below row 0
+    still = curriculum.update_levels(level, walked, commanded, success, torch.ones(6, dtype=torch.bool), 8.0, 0.5,
+                                     0.5, 10, g)
+    assert torch.equal(still, level)
+
+
+def _step_terrain(tmp_path) -> tuple:
+    """A 16 x 16 m field at 5 cm with a 0.2 m step up at x = 1.5 and a gap; one tile table row."""
+    res = 0.05
+    n = int(16 / res) + 1
+    h = np.zeros((n, n), np.float32)
+    xs = -8 + np.arange(n) * res
+    h[:, xs >= 1.5] = 0.2
+    h[:, xs >= 3.0] = 0.4
+    h[:, (xs > -3.0) & (xs < -2.5)] = -0.5
+    hf = Heightfield(h, res, (-8.0, -8.0))
+    hf.save(tmp_path / "heightfield.npz")
+    table = pa.table({"row": [0], "col": [0], "type": ["up_stairs"], "difficulty": [0.0], "x_min": [-4.0],
+                      "x_max": [4.0], "y_min": [-4.0], "y_max": [4.0], "spawn_x": [0.0], "spawn_y": [0.0],
+                      "spawn_z": [0.0], "spawn_yaw": [0.0], "goals": [[{"x": 3.5, "y": 0.0, "z": 0.4}]]})
+    pq.write_table(table, tmp_path / "tiles.parquet")
+    return tmp_path / "heightfield.npz", tmp_path / "tiles.parquet"
+
+
+def test_depth_of_known_step_matches_mj_ray(tmp_path) -> None:
+    hf_path, tiles_path = _step_terrain(tmp_path)
+    env = make_env(3, terrain={"heightfield": str(hf_path), "tiles": str(tiles_path)})
+    qpos = env.backend.state("qpos")
+    qpos[:, 0] = torch.tensor([0.3, 0.9, -1.8], dtype=qpos.dtype)  # before the step, at it, and before the gap
+    qpos[2, 3:7] = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=qpos.dtype)  # env 2 looks back toward the gap
+    env.backend.forward(torch.arange(3))
+    cam_pos = env.backend.derived("cam_xpos")[:, env.cam_id].float()
+    cam_mat = env.backend.derived("cam_xmat")[:, env.cam_id].float()
+    depth = env.depth_camera.cast(cam_pos, cam_mat, jitter=False).reshape(3, -1)  # [N, R]
+    rot = cam_mat.reshape(3, 3, 3)
+    dirs = torch.einsum("nij,rj->nri", rot, env.depth_camera.rays).double()  # [N, R, 3], unit optical axis
+    length = dirs.norm(dim=-1)
+    group = np.zeros(6, np.uint8)
+    group[0] = 1  # the ground
+    dist, _ = env.backend.batch.ray(cam_pos.double().numpy()[:, None, :], (dirs / length[..., None]).numpy(),
+                                    geomgroup=group)
+    ref = torch.from_numpy(dist) / length  # depth along the optical axis
+    far = env.cfg.depth.far
+    ref = torch.where((torch.from_numpy(dist) < 0) | (ref > far), torch.full_like(ref, far), ref).clamp(min=0.1)
+    err = (depth.double() - ref).abs()
+    assert (ref < far - 0.05).float().mean() > 0.9  # the scene is mostly within range
+    assert float(err.max()) < 0.01, f"max error {float(err.max()):.4f} m"
+    # the processed image is the normalised, blurred depth
+    img = env.depth_camera.render(cam_pos, cam_mat)
+    assert img.shape == (3, 1, 18, 32) and 0 <= float(img.min()) and float(img.max()) <= 1
+
+
+def test_tiles_parquet_errors(tmp_path) -> None:
+    pq.write_table(pa.table({"row": [0], "col": [0]}), tmp_path / "bad.parquet")
+    with pytest.raises(ValueError, match=r"bad.parquet: missing column\(s\) \['type'"):
+        load_tiles(tmp_path / "bad.parquet")
+
+
+def test_config_errors_name_the_field() -> None:
+    with pytest.raises(ConfigError, match="num_envs"):
+        build(EnvConfig, {"num_envs": 0})
+    with pytest.raises(ConfigError, match="depth.near"):
+        build(EnvConfig, {"depth": {"near": 3.0}})
+    with pytest.raises(ConfigError, match="actuator_delay_steps"):
+        build(EnvConfig, {"randomization": {"actuator_delay_steps": [0, 5]}})
+    with pytest.raises(ConfigError, match="terrain.tiles"):
+        build(EnvConfig, {"terrain": {"heightfield": "x.npz"}})
+
+
+def test_randomization_and_delay_run() -> None:
+    env = make_env(4, randomization={"friction": True, "base_mass": True, "base_com": True, "pd_gains": True,
+                                     "joint_offsets": True, "pushes": True, "actuator_delay": True})
+    fr = env.backend.model_field("geom_friction")[:, 0, 0]
+    assert ((fr >= 0.3) & (fr <= 1.6)).all() and len(set(fr.tolist())) == 4
+    gain = env.backend.model_field("actuator_gainprm")[:, :, 0]
+    assert not torch.allclose(gain[0], gain[1])
+    assert ((env.delay >= 0) & (env.delay <= 2)).all()
+    for _ in range(5):
+        obs, rew, dones, _ = env.step(torch.zeros(4, 29))
+    assert torch.isfinite(rew).all()
+
+
+def test_mcap_recording_decodes(tmp_path) -> None:
+    from mcap.reader import make_reader
+    from mcap_protobuf.decoder import DecoderFactory
+
+    from stages.train.env.recording import EpisodeRecorder
+
+    env = make_env(2)
+    env.recorder = EpisodeRecorder(tmp_path / "rec.mcap", [1])
+    for _ in range(5):
+        env.step(torch.zeros(2, 29))
+    env.close()
+    counts: dict[str, int] = {}
+    with open(tmp_path / "rec.mcap", "rb") as f:
+        for schema, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+            if channel.topic == "/env1/joint_states":
+                assert len(msg.joints) == 29 and msg.joints[0].name == "left_hip_pitch_joint"
+            if channel.topic == "/env1/depth":
+                assert (msg.width, msg.height, msg.encoding) == (32, 18, "32FC1")
+            if channel.topic == "/env1/tile":
+                assert msg.entities[0].models[0].data[:4] == b"glTF"
+    assert counts == {"/env1/tile": 1, "/env1/joint_states": 5, "/env1/base": 5, "/env1/depth": 5,
+                      "/env1/command": 5}
+
+
+def test_warp_backend_parity() -> None:
+    from stages.train.env import backend_warp
+
+    if not backend_warp.available():
+        pytest.skip("mujoco_warp is not installed (the [gpu] extra)")
+    from stages.train.env.backend_cpu import CpuBackend
+    from shared.g1 import build_mujoco_model
+
+    model = build_mujoco_model()
+    cpu, gpu = CpuBackend(model, 2), backend_warp.WarpBackend(model, 2, device="cuda" if torch.cuda.is_available() else "cpu")
+    for b in (cpu, gpu):
+        b.state("ctrl")[:] = torch.as_tensor(DEFAULT_JOINT_POS)
+    for _ in range(200):
+        cpu.step(1)
+        gpu.step(1)
+    assert torch.allclose(cpu.state("qpos").float().cpu(), gpu.state("qpos").float().cpu(), atol=2e-2)
+    assert math.isfinite(float(gpu.state("qvel").abs().max()))
