@@ -26,38 +26,41 @@ from shared.config import build  # noqa: E402
 from stages.train.env import EnvConfig, ParkourEnv  # noqa: E402
 
 
-def best_rate(fn, n_envs: int, steps: int, repeats: int) -> float:
-    """Best control steps/s (env-steps summed over envs) of ``steps`` calls of fn over ``repeats``."""
-    fn()
-    best = 0.0
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        best = max(best, n_envs * steps / (time.perf_counter() - t))
-    return best
+def rate(fn, n_envs: int, steps: int) -> float:
+    """Control steps/s (env-steps summed over envs) of ``steps`` calls of fn."""
+    t = time.perf_counter()
+    for _ in range(steps):
+        fn()
+    return n_envs * steps / (time.perf_counter() - t)
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--envs", type=int, nargs="+", default=[64, 256, 1024])
-    ap.add_argument("--steps", type=int, default=20)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--nthread", type=int, default=0)
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/env_step.json")
     args = ap.parse_args()
     out: dict[str, float] = {}
     for n in args.envs:
-        rates = {}
-        for mode in ("proprio", "depth"):
-            cfg = build(EnvConfig, {"num_envs": n, "nthread": args.nthread, "depth": {"enabled": mode == "depth"}})
-            env = ParkourEnv(cfg)
-            actions = torch.zeros(n, env.num_actions)
-            rates[mode] = best_rate(lambda env=env, a=actions: env.step(a), n, args.steps, args.repeats)
-            if mode == "proprio":
-                batch = env.backend.batch
-                rates["raw"] = best_rate(lambda b=batch: b.step(nstep=env.decimation), n, args.steps, args.repeats)
-            env.close()
+        envs = {mode: ParkourEnv(build(EnvConfig, {"num_envs": n, "nthread": args.nthread,
+                                                   "depth": {"enabled": mode == "depth"}}))
+                for mode in ("proprio", "depth")}
+        actions = torch.zeros(n, envs["proprio"].num_actions)
+        batch = envs["proprio"].backend.batch
+        fns = {"raw": lambda b=batch, k=envs["proprio"].decimation: b.step(nstep=k),
+               "proprio": lambda e=envs["proprio"], a=actions: e.step(a),
+               "depth": lambda e=envs["depth"], a=actions: e.step(a)}
+        rates = dict.fromkeys(fns, 0.0)
+        for f in fns.values():  # warm-up
+            f()
+        # interleaved repeats, best of each: the three see the same machine load
+        for _ in range(args.repeats):
+            for k, f in fns.items():
+                rates[k] = max(rates[k], rate(f, n, args.steps))
+        for e in envs.values():
+            e.close()
         out[f"steps_per_s_proprio_{n}"] = round(rates["proprio"], 1)
         out[f"steps_per_s_depth_{n}"] = round(rates["depth"], 1)
         out[f"raw_steps_per_s_{n}"] = round(rates["raw"], 1)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import mujoco
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -290,7 +289,7 @@ def test_mcap_recording_decodes(tmp_path) -> None:
     env.close()
     counts: dict[str, int] = {}
     with open(tmp_path / "rec.mcap", "rb") as f:
-        for schema, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+        for _schema, channel, _, msg in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/env1/joint_states":
                 assert len(msg.joints) == 29 and msg.joints[0].name == "left_hip_pitch_joint"
@@ -307,8 +306,8 @@ def test_warp_backend_parity() -> None:
 
     if not backend_warp.available():
         pytest.skip("mujoco_warp is not installed (the [gpu] extra)")
-    from stages.train.env.backend_cpu import CpuBackend
     from shared.g1 import build_mujoco_model
+    from stages.train.env.backend_cpu import CpuBackend
 
     model = build_mujoco_model()
     cpu, gpu = CpuBackend(model, 2), backend_warp.WarpBackend(model, 2, device="cuda" if torch.cuda.is_available() else "cpu")
@@ -319,3 +318,25 @@ def test_warp_backend_parity() -> None:
         gpu.step(1)
     assert torch.allclose(cpu.state("qpos").float().cpu(), gpu.state("qpos").float().cpu(), atol=2e-2)
     assert math.isfinite(float(gpu.state("qvel").abs().max()))
+
+
+def test_reference_state_init_from_motions(tmp_path) -> None:
+    n_frames = 5
+    q = np.tile(DEFAULT_JOINT_POS, (n_frames, 1)) + 0.05
+    tilt = np.tile([math.cos(0.05), 0.0, math.sin(0.05), 0.0], (n_frames, 1))  # 0.1 rad pitch, no heading
+    table = pa.table({"clip_id": ["walk"] * n_frames, "root_pos": np.tile([0.0, 0.0, 0.78], (n_frames, 1)).tolist(),
+                      "root_quat_wxyz": tilt.tolist(), "joint_pos": q.tolist(),
+                      "joint_vel": np.full((n_frames, 29), 0.3).tolist(),
+                      "base_lin_vel": np.tile([0.5, 0.0, 0.0], (n_frames, 1)).tolist(),
+                      "base_ang_vel": np.zeros((n_frames, 3)).tolist()})
+    pq.write_table(table, tmp_path / "motions.parquet")
+    env = make_env(3, reference_init={"motions": str(tmp_path / "motions.parquet"), "probability": 1.0})
+    qpos, qvel = env.backend.state("qpos").float(), env.backend.state("qvel").float()
+    assert torch.allclose(qpos[:, 7:], torch.as_tensor(q[0], dtype=torch.float32), atol=1e-5)
+    assert torch.allclose(qvel[:, 6:], torch.full((3, 29), 0.3), atol=1e-5)
+    assert torch.allclose(qpos[:, 2], torch.full((3,), 0.78), atol=1e-4)  # flat ground at z = 0
+    assert torch.allclose(qpos[:, 3:7], torch.as_tensor(tilt[0], dtype=torch.float32).expand(3, 4), atol=1e-5)
+    assert torch.allclose(qvel[:, 0], torch.full((3,), 0.5 * math.cos(0.1)), atol=1e-4)  # base frame -> world
+    pq.write_table(table.drop(["joint_vel"]), tmp_path / "bad.parquet")
+    with pytest.raises(ValueError, match="bad.parquet: no column for joint_vel"):
+        make_env(1, reference_init={"motions": str(tmp_path / "bad.parquet"), "probability": 1.0})

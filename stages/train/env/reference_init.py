@@ -12,7 +12,7 @@ import torch
 
 _COLUMNS = {
     "root_pos": ("root_pos", "root_position"),
-    "root_quat": ("root_quat", "root_quaternion", "root_rot"),
+    "root_quat": ("root_quat_wxyz", "root_quat", "root_quaternion", "root_rot"),
     "joint_pos": ("joint_pos", "joint_position", "dof_pos"),
     "joint_vel": ("joint_vel", "joint_velocity", "dof_vel"),
     "base_lin_vel": ("base_lin_vel", "root_lin_vel"),
@@ -35,7 +35,8 @@ class ReferenceStates:
                 raise ValueError(f"{path}: no column for {field} (tried {list(options)}; have {sorted(names)})")
             cols[field] = np.asarray(table.column(name).to_pylist(), dtype=np.float64)
         meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
-        order = meta.get("quat_order", "wxyz")
+        # motion_retarget writes root_quat_wxyz; other files may say their order in the metadata
+        order = "wxyz" if "root_quat_wxyz" in names else meta.get("quat_order", "wxyz")
         if order not in ("wxyz", "xyzw"):
             raise ValueError(f"{path}: schema metadata quat_order must be wxyz or xyzw, got {order!r}")
         quat = cols["root_quat"] if order == "wxyz" else cols["root_quat"][:, [3, 0, 1, 2]]
