@@ -340,3 +340,15 @@ def test_reference_state_init_from_motions(tmp_path) -> None:
     pq.write_table(table.drop(["joint_vel"]), tmp_path / "bad.parquet")
     with pytest.raises(ValueError, match="bad.parquet: no column for joint_vel"):
         make_env(1, reference_init={"motions": str(tmp_path / "bad.parquet"), "probability": 1.0})
+
+
+def test_feet_contact_forces_carry_the_weight() -> None:
+    env = make_env(2)
+    for _ in range(10):
+        env.step(torch.zeros(2, 29))
+    s = env._read_state()
+    assert s.foot_contact.all()
+    weight = float(env.model.body_subtreemass[env.pelvis_id]) * 9.81
+    total = s.contact_force[:, env.foot_ids].sum(-1)
+    assert ((total > 0.5 * weight) & (total < 2.0 * weight)).all(), total
+    assert (s.contact_force[:, env.terminal_ids] == 0).all()
