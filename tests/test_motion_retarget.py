@@ -290,6 +290,14 @@ def test_profile_errors(lafan_bvh, tmp_path):
     y.write_text("name: mine\nkeypoints:\n  pelvis: Hips\n")
     with pytest.raises(SkeletonError, match=r"mine\.yaml: keypoints: missing left_hip, left_knee"):
         load_profile(y)
+    # a valid user profile for a renamed skeleton works like a built-in one
+    renamed = _renamed(parse_bvh(lafan_bvh))
+    y.write_text(Path(load_profile("lafan1").path).read_text().replace("left_hip: LeftUpLeg", "left_hip: LThigh")
+                 .replace("left_knee: LeftLeg", "left_knee: [LKnee, LShin]").replace("name: lafan1", "name: mine"))
+    kp = keypoints_from_bvh(renamed, load_profile(y))
+    fresh = parse_bvh(lafan_bvh)
+    np.testing.assert_allclose(kp.pos("left_knee"), fresh.positions[:, fresh.index("LeftLeg")] * 0.01 @ np.array(
+        [[1, 0, 0], [0, 0, 1], [0, -1, 0]]), atol=1e-9)
     with pytest.raises(ConfigError, match=r"skeleton: unknown skeleton 'mixamo'"):
         build(RetargetConfig, {"skeleton": "mixamo"})
     with pytest.raises(ConfigError, match=r"procedural\.kinds\[1\]: unknown motion 'backflip'"):
@@ -515,6 +523,15 @@ def test_cli_retargets_a_bvh_file_and_writes_the_three_files(lafan_bvh, tmp_path
     knees = np.array(t.column("joint_pos").to_pylist())[:, JOINT_NAMES.index("left_knee_joint")]
     assert knees.max() - knees.min() > 0.2                               # the squat shows in the knee
     assert sum(1 for _ in read_messages(out / "motions.mcap", topics=["/tf"])) == 149
+
+
+def test_cli_help():
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "stages.motion_retarget", "--help"], capture_output=True, text=True,
+                       cwd=Path(__file__).resolve().parents[1], timeout=60)
+    assert r.returncode == 0 and "--skeleton" in r.stdout and "--out" in r.stdout and "lafan1, cmu" in r.stdout
 
 
 def test_cli_bad_input_writes_nothing(lafan_bvh, tmp_path, capsys):

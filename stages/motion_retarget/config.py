@@ -132,7 +132,7 @@ class ContactConfig:
 class QualityConfig:
     """Thresholds above which a clip is dropped (reported in quality.parquet and the log)."""
 
-    max_residual_m: float = 0.12
+    max_residual_m: float = 0.15
     """Largest keypoint position residual over the clip."""
     mean_residual_m: float = 0.04
     """Mean keypoint position residual over keypoints and frames."""

@@ -311,6 +311,7 @@ def _leg_violation(pelvis: np.ndarray, hip_off: np.ndarray, ankle: np.ndarray, f
     sh = knee - ankle[:, None, :]
     tilt = np.arctan2((sh * f).sum(-1), sh[..., 2])
     tilt_viol = np.maximum(0.0, tilt - SHANK_TILT_FORWARD) + np.maximum(0.0, -SHANK_TILT_BACK - tilt)
+    # Tilt (rad) is weighed as metres at about a shank length, comparable with the reach excess.
     return viol + np.where(stance[:, None], tilt_viol * 0.3, 0.0)
 
 
@@ -397,7 +398,8 @@ def synthesize(name: str, kind: str, holds: list[list[Foothold]], duration: floa
         sway = gait.sway * np.sin(2 * np.pi * t / 5.0)
     pxy = pxy + left * sway[:, None]
 
-    # Pelvis height: terrain reference + nominal + bob, capped by leg reach. The bob follows
+    # Pelvis height: terrain reference + nominal + bob (place_pelvis then enforces reach and
+    # ankle range). The bob follows
     # single support (walking: highest there) or flight (running: highest there), made
     # zero-mean over the stepping part of the clip so standing ends keep the nominal height.
     ground_ref = _smooth(gref.mean(axis=1), 0.35 * T, fps)
