@@ -143,13 +143,15 @@ class QualityConfig:
     max_foot_skate_m: float = 0.03
     """Largest horizontal drift of a G1 sole during one contact."""
     max_penetration_m: float = 0.005
-    """Deepest foot sphere below the terrain."""
+    """Deepest foot sphere below the terrain (after the final lift, so a guard)."""
+    max_ground_lift_m: float = 0.05
+    """Largest lift the final step needed to get the feet out of the terrain (a floating robot)."""
     min_duration_s: float = 1.0
     """Shortest clip kept."""
 
     def __post_init__(self) -> None:
         for f in ("max_residual_m", "mean_residual_m", "max_limit_excess_rad", "max_foot_skate_m",
-                  "max_penetration_m"):
+                  "max_penetration_m", "max_ground_lift_m"):
             require(getattr(self, f) > 0, f, "must be > 0")
         require(0 <= self.max_unconverged_frac <= 1, "max_unconverged_frac", "must be in [0, 1]")
         require(self.min_duration_s >= 0, "min_duration_s", "must be >= 0")

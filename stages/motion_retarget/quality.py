@@ -95,6 +95,8 @@ def verdict(q: ClipQuality, duration: float, frames: int, cfg: QualityConfig) ->
         out.append(f"foot skate {q.foot_skate_max:.3f} m > {cfg.max_foot_skate_m} m")
     if q.penetration_max > cfg.max_penetration_m:
         out.append(f"ground penetration {q.penetration_max:.3f} m > {cfg.max_penetration_m} m")
+    if q.ground_lift_max > cfg.max_ground_lift_m:
+        out.append(f"feet had to be lifted {q.ground_lift_max:.3f} m out of the terrain > {cfg.max_ground_lift_m} m")
     if duration < cfg.min_duration_s:
         out.append(f"duration {duration:.2f} s < {cfg.min_duration_s} s")
     return out
