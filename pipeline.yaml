@@ -5,6 +5,17 @@
 default_profile: cpu
 
 stages:
+  motion_retarget:
+    entry: stages.motion_retarget.stage:run
+    params:
+      skeleton: lafan1
+      bvh: []          # BVH files or folders (repo-relative); procedural clips are always generated
+    outs:
+      - artifacts/motion_retarget/motions.parquet
+      - artifacts/motion_retarget/motions.mcap
+      - artifacts/motion_retarget/quality.parquet
+      - artifacts/motion_retarget/plots
+
   terrain_gen:
     entry: stages.terrain_gen.stage:run
     params:
@@ -18,6 +29,8 @@ stages:
 
 profiles:
   smoke:
+    motion_retarget:
+      procedural: {duration_s: 3.0, stair_count: 2, walk_speeds: [1.0], turn_rates: [0.5]}
     terrain_gen:
       num_rows: 2
       tile_size: 4.0
@@ -26,6 +39,19 @@ profiles:
       gaps: {platform: 1.0}
       boxes: {size: [0.4, 0.8], count: 8}
       obstacles: {count: 25}
-  cpu: {}
+  cpu:
+    motion_retarget:
+      procedural: {duration_s: 16.0, stair_count: 8}
+      min_kept_s: 120.0
+      require_all_kinds: true
   paper:
+    motion_retarget:
+      procedural:
+        duration_s: 30.0
+        stair_count: 10
+        walk_speeds: [0.5, 0.8, 1.1, 1.4]
+        turn_rates: [0.3, 0.6, -0.3, -0.6]
+        jog_speeds: [1.8, 2.0]
+      min_kept_s: 300.0
+      require_all_kinds: true
     terrain_gen: {num_rows: 10, num_cols: 9, tile_size: 8.0, resolution: 0.05}
