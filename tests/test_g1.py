@@ -121,6 +121,21 @@ def test_model_options_and_frames(model):
     assert g1.build_mujoco_spec() is not g1.build_mujoco_spec()
 
 
+def test_collision_geoms_and_solver_options(model):
+    from shared.g1.mujoco_model import CONTACT_LINKS
+
+    colliding = [i for i in range(model.ngeom) if model.geom_conaffinity[i] and model.geom_bodyid[i] > 0]
+    bodies = {model.body(model.geom_bodyid[i]).name for i in colliding}
+    assert bodies == set(CONTACT_LINKS) | set(g1.FOOT_BODIES)
+    assert len(colliding) == len(CONTACT_LINKS) + 1 + 8  # torso_link also carries the head capsule
+    assert not any(model.geom_contype[i] for i in colliding)  # robot geoms touch the ground, not each other
+    assert {g1.PELVIS_BODY, g1.TORSO_BODY, *g1.HAND_BODIES, "left_knee_link"} <= bodies
+    assert model.opt.cone == mujoco.mjtCone.mjCONE_ELLIPTIC and model.opt.jacobian == mujoco.mjtJacobian.mjJAC_SPARSE
+    assert (model.opt.iterations, model.opt.ls_iterations) == (10, 20)
+    feet_only = g1.build_mujoco_model(body_collision=False)
+    assert feet_only.ngeom == 1 + 8
+
+
 def test_default_keyframe_feet_touch_ground(model):
     assert 0.7 < g1.DEFAULT_BASE_HEIGHT < 0.8
     data = mujoco.MjData(model)

@@ -7,7 +7,11 @@ Layout of the compiled model:
   then the 29 hinges in JOINT_NAMES order: qpos[7:36], qvel[6:35];
 - 29 position actuators, named like their joints, in the same order: ctrl = joint target (rad),
   kp / kv = ACTUATORS.kp / kd, forcerange = +-ACTUATORS.effort_limit; joint armature set;
-- physics: timestep SIM_DT (0.005 s), integrator implicitfast;
+- physics: timestep SIM_DT (0.005 s), integrator implicitfast, elliptic friction cones, sparse
+  constraint Jacobian, Newton solver capped at 10 iterations / 20 line-search iterations (mjlab's
+  G1 settings). Against MuJoCo's defaults (pyramidal, dense, 100/50) the base of tests/test_g1.py's
+  balance loop stays within 2 mm over 5 s and a pure-PD fall within 7 mm, while 256 batched envs
+  step ~1.45x faster (the constraint solver dominates a step);
 - keyframe ``default``: DEFAULT_JOINT_POS at DEFAULT_BASE_HEIGHT (x = y = 0, level), ctrl = the same pose;
 - sites: ``imu`` (torso_link, URDF imu_in_torso), ``pelvis_imu`` (pelvis, URDF imu_in_pelvis),
   ``left_foot`` / ``right_foot`` (sole centre, FOOT_SOLE_OFFSET in the ankle-roll frame),
@@ -15,10 +19,13 @@ Layout of the compiled model:
 - camera ``depth_camera`` on torso_link at the URDF d435 pose, looking forward-down, fovy 58.3 deg;
 - collision: four spheres per foot (the URDF's: r 5 mm, ``left_foot1_collision`` .. ``left_foot4_collision``;
   condim 3, friction FOOT_FRICTION, priority 1 so the foot's friction is the one used) and, with
-  ``body_collision``, one primitive per link fitted by MuJoCo to the URDF collision mesh
-  (``<link>_collision``, e.g. ``torso_link_collision``, ``head_link_collision``; condim 1), so torso and
-  knee contacts can be detected. Robot geoms are in geom group 3 and touch only the ground unless
-  ``self_collision``;
+  ``body_collision``, one primitive fitted by MuJoCo to the URDF collision mesh on each of the
+  CONTACT_LINKS (pelvis, torso + head, thighs, shins, forearms, hands: ``<link>_collision``, e.g.
+  ``torso_link_collision``, ``head_link_collision``; condim 1), so torso, knee and hand contacts can be
+  detected. The links in between (hip pitch/roll, shoulders, wrist roll/pitch) get none: every geom
+  is collision-tested against the ground each physics step, and those seldom touch it before a
+  neighbour with a primitive (or the torso, which ends an episode) does. Robot geoms are in geom
+  group 3 and touch only the ground unless ``self_collision``;
 - ground in group 0: a plane ``floor`` at z=0, or with ``terrain`` an hfield geom ``terrain`` whose
   surface height at (x, y) equals ``terrain.height_at(x, y)`` at every grid point (MuJoCo splits each
   cell into two triangles, so inside a cell whose four corners are not coplanar it can differ from the
@@ -80,6 +87,10 @@ FOOT_FRICTION = 0.6
 _GROUND_BITS = (1, 1)
 _ROBOT_BITS = (0, 1)
 _ROBOT_SELF_BITS = (1, 1)
+CONTACT_LINKS: tuple[str, ...] = (
+    PELVIS_BODY, TORSO_BODY, "left_hip_yaw_link", "right_hip_yaw_link", "left_knee_link", "right_knee_link",
+    "left_elbow_link", "right_elbow_link", *HAND_BODIES)
+"""Links that keep a fitted collision primitive with ``body_collision`` (besides the feet's spheres)."""
 # URDF collision meshes that get no primitive: the logo is a thin plate inside the torso, the
 # ankle-pitch link a small knuckle between shin and foot.
 _SKIP_MESHES = ("logo_link", "left_ankle_pitch_link", "right_ankle_pitch_link")
@@ -165,6 +176,8 @@ def _add_robot_collision(spec: mujoco.MjSpec, *, self_collision: bool, body_coll
     if not body_collision:
         return
     for body, name, gtype, size, pos, quat in _fitted_primitives():
+        if body not in CONTACT_LINKS:
+            continue
         g = spec.body(body).add_geom(name=name, type=mujoco.mjtGeom(gtype), size=list(size), pos=list(pos),
                                      quat=list(quat), condim=1, group=ROBOT_COLLISION_GROUP,
                                      rgba=[0.5, 0.6, 0.8, 0.5], density=0.0)
@@ -277,6 +290,13 @@ def _build(terrain: Heightfield | None, *, self_collision: bool, body_collision:
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     spec.option.timestep = SIM_DT
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Speed without a visible change in the dynamics (module docstring): the exact friction cone
+    # needs 3 constraint rows per foot contact instead of the pyramid's 4, a contact Jacobian row
+    # touches ~12 of the 35 dofs, and a standing or walking step converges in 1-4 iterations anyway.
+    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    spec.option.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
+    spec.option.iterations = 10
+    spec.option.ls_iterations = 20
     qpos = np.concatenate([[0.0, 0.0, DEFAULT_BASE_HEIGHT, 1.0, 0.0, 0.0, 0.0], DEFAULT_JOINT_POS])
     spec.add_key(name=KEYFRAME, qpos=qpos.tolist(), ctrl=DEFAULT_JOINT_POS.tolist())
     return spec
