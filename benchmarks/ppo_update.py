@@ -51,7 +51,7 @@ def periodic_motions(clips: int = 8, frames: int = 250, dt: float = 0.02) -> pa.
         clip_ids += [c] * frames
         times += list(t)
         states += s.astype(np.float32).tolist()
-    return pa.table({"clip_id": clip_ids, "time": times,
+    return pa.table({"clip": clip_ids, "time": times,
                      "amp_state": pa.array(states, type=pa.list_(pa.float32(), amp_state.AMP_DIM))})
 
 

@@ -48,7 +48,7 @@ def motions_table(clips: int = 4, frames: int = 40, dt: float = 0.02, seed: int 
         times += list(t)
         states += amp_state.amp_state(g, q, qd, v, w).astype(np.float32).tolist()
     return pa.table({
-        "clip_id": clip_ids,
+        "clip": clip_ids,
         "time": times,
         "amp_state": pa.array(states, type=pa.list_(pa.float32(), amp_state.AMP_DIM)),
     })
@@ -66,12 +66,12 @@ def shuffle_joints(windows: torch.Tensor, perm: torch.Tensor) -> torch.Tensor:
 # ------------------------------------------------------------------ reference motions
 def test_reference_windows_stay_inside_one_clip(tmp_path):
     # Encode (clip, frame) in the state so every sampled window can be checked.
-    rows = {"clip_id": [], "time": [], "amp_state": []}
+    rows = {"clip": [], "time": [], "amp_state": []}
     for clip, frames in (("a", 12), ("b", 5), ("c", 30)):  # "b" is shorter than a window
         for i in range(frames):
             state = np.zeros(67, dtype=np.float32)
             state[0], state[1] = ord(clip), i
-            rows["clip_id"].append(clip)
+            rows["clip"].append(clip)
             rows["time"].append(i * 0.02)
             rows["amp_state"].append(state.tolist())
     order = np.random.default_rng(0).permutation(len(rows["time"]))  # rows arrive unsorted
@@ -89,8 +89,15 @@ def test_reference_windows_stay_inside_one_clip(tmp_path):
 
 def test_reference_motions_reject_bad_tables(tmp_path):
     good = motions_table(clips=1, frames=12)
-    with pytest.raises(ValueError, match="missing column 'clip_id'"):
-        load_reference_motions(good.drop_columns(["clip_id"]))
+    with pytest.raises(ValueError, match="missing column 'clip'"):
+        load_reference_motions(good.drop_columns(["clip"]))
+    other_scale = good.replace_schema_metadata({"joint_vel_scale": "0.1"})
+    with pytest.raises(ValueError, match="joint_vel_scale 0.1 differs"):
+        load_reference_motions(other_scale)
+    swapped = good.replace_schema_metadata({"amp_layout": '[["joint_pos", 29], ["projected_gravity", 3], '
+                                                          '["joint_vel", 29], ["base_lin_vel", 3], ["base_ang_vel", 3]]'})
+    with pytest.raises(ValueError, match="amp_layout"):
+        load_reference_motions(swapped)
     wrong_width = good.set_column(2, "amp_state", pa.array([[0.0] * 66] * 12, type=pa.list_(pa.float32(), 66)))
     with pytest.raises(ValueError, match="66 values, expected 67"):
         load_reference_motions(wrong_width)
@@ -299,6 +306,7 @@ def test_full_update_on_synthetic_rollout(class_name, motion_file):
     assert expected <= set(losses)
     assert all(np.isfinite(v) for v in losses.values()), losses
     assert 0.0 < losses["prediction_valid_fraction"] <= 1.0
+    assert alg.last_losses == losses
     for name, module in groups.items():
         moved = [not torch.equal(a, b) for a, b in zip(before[name], module.parameters(), strict=True)]
         assert all(moved), f"{name}: {moved.count(False)} of {len(moved)} parameter tensors did not change"
@@ -309,7 +317,7 @@ def test_full_update_on_synthetic_rollout(class_name, motion_file):
 def test_style_reward_is_added_before_returns(motion_file):
     torch.manual_seed(0)
     cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file,
-                     amp_cfg={"style_reward_weight": 0.5})
+                     amp_cfg={"style_reward_weight": 0.5, "step_dt": 0.1})
     alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
     g = torch.Generator().manual_seed(3)
     obs = make_obs(0)
@@ -324,7 +332,7 @@ def test_style_reward_is_added_before_returns(motion_file):
                                  {"amp_terminal": torch.randn(NUM_ENVS, 67, generator=g)})
         style = alg.rollout_style_reward()
         alg.compute_returns(obs)
-    torch.testing.assert_close(alg.storage.rewards.squeeze(-1), torch.stack(task) + 0.5 * style)
+    torch.testing.assert_close(alg.storage.rewards.squeeze(-1), torch.stack(task) + 0.05 * style)
     # The style reward scores [s_{t-7..t}; ŝ] with the ŝ of the rollout forward pass.
     window = torch.cat([alg.storage.amp_history()[2, 3], alg.storage.predicted_states[2, 3]], dim=0)
     torch.testing.assert_close(style[2, 3], alg.discriminator.style_reward(window.unsqueeze(0))[0])

@@ -24,8 +24,8 @@ is optimised as follows:
   shaped only by L_pred (and by PPO through the action head).
 
 Rewards. After each rollout the style reward r = max(0, 1 - 0.25 (D(s̃) - 1)^2) of every step's
-policy window is added to the task reward as ``amp_cfg.style_reward_weight * r`` (R_total = R_task +
-R_AMP), before GAE. Predicting actors' windows use the ŝ of the rollout forward pass; actors with
+policy window is added to the task reward as ``amp_cfg.style_reward_weight * amp_cfg.step_dt * r``
+(R_total = R_task + R_AMP; the weight is per second, like the env's reward weights), before GAE. Predicting actors' windows use the ŝ of the rollout forward pass; actors with
 no prediction head (Table 1 baselines) use the real next two states of the rollout instead (frames
 past an episode/rollout end hold the last valid state, and such windows are left out of D's loss).
 
@@ -79,7 +79,7 @@ class AmpConfig:
     """motions.parquet of motion_retarget (the runner sets it from the stage deps)."""
     frame_dt: float | None = 0.02
     """Expected reference frame spacing (policy dt); None skips the check."""
-    clip_column: str = "clip_id"
+    clip_column: str = "clip"
     """motions.parquet column naming the clip of each frame."""
     time_column: str = "time"
     """motions.parquet column with the frame time (s)."""
@@ -93,12 +93,14 @@ class AmpConfig:
     weight_decay: float = 3e-4
     grad_penalty_coef: float = 5.0
     """w_gp on reference windows."""
-    loss_coef: float = 0.1
-    """c4: weight of the generator term through ŝ (see module docstring)."""
+    loss_coef: float = 0.05
+    """c4: weight of the generator term through ŝ (see module docstring); below c2 so L_pred leads."""
     grad_to_prediction: bool = True
     """Whether the discriminator's gradient reaches the prediction head."""
     style_reward_weight: float = 0.25
-    """Style reward weight, in the units of the env's per-step task reward."""
+    """Style reward weight per second, like the env's reward weights (which it multiplies by dt)."""
+    step_dt: float = 0.02
+    """Control step the style weight is multiplied by (the env's convention); 1.0 for per-step weights."""
     reference_batch_size: int = 0
     """Reference windows per mini-batch; 0 = the mini-batch size."""
     reward_chunk: int = 16384
@@ -115,6 +117,7 @@ class AmpConfig:
         require(self.style_reward_weight >= 0, "style_reward_weight", "must be >= 0")
         require(self.reference_batch_size >= 0, "reference_batch_size", "must be >= 0")
         require(self.reward_chunk > 0, "reward_chunk", "must be > 0")
+        require(self.step_dt > 0, "step_dt", "must be > 0")
         require(self.frame_dt is None or self.frame_dt > 0, "frame_dt", "must be > 0")
 
 
@@ -165,7 +168,8 @@ class JointPPO(PPO):
         if reference_motions.window != window:
             raise ValueError(f"JointPPO: reference windows have {reference_motions.window} frames, need {window}")
         self.reference = reference_motions.to(self.device)
-        mean, std = self.reference.frame_mean_std()
+        # Floor 0.05: a near-constant reference dimension must not blow policy windows up to huge inputs.
+        mean, std = self.reference.frame_mean_std(min_std=0.05)
         self.discriminator = AmpDiscriminator(
             window, storage.state_dim, self.amp_cfg.hidden_dims, self.amp_cfg.activation, mean, std
         ).to(self.device)
@@ -174,6 +178,8 @@ class JointPPO(PPO):
         )
         self.style_reward_mean = 0.0
         """Mean style reward of the last rollout (logged)."""
+        self.last_losses: dict[str, float] = {}
+        """Loss dict of the last ``update`` (for a stage's metrics table; rsl-rl's logger gets it too)."""
 
     @staticmethod
     def _build(cls, value, where: str):
@@ -207,7 +213,7 @@ class JointPPO(PPO):
         with torch.no_grad():
             style = self.rollout_style_reward()  # [T, N]
         self.style_reward_mean = float(style.mean())
-        self.storage.rewards += self.amp_cfg.style_reward_weight * style.unsqueeze(-1)
+        self.storage.rewards += self.amp_cfg.style_reward_weight * self.amp_cfg.step_dt * style.unsqueeze(-1)
         super().compute_returns(obs)
 
     def rollout_style_reward(self) -> torch.Tensor:
@@ -225,7 +231,7 @@ class JointPPO(PPO):
         return rewards.view(st.num_transitions_per_env, st.num_envs)
 
     # ----------------------------------------------------------------- update
-    def update(self) -> dict[str, float]:  # noqa: C901 - mirrors rsl-rl's PPO.update with two more losses
+    def update(self) -> dict[str, float]:
         """PPO epochs over the rollout with L_pred, the generator term and one discriminator step per mini-batch."""
         sums: dict[str, float] = defaultdict(float)
         st: AmpRolloutStorage = self.storage  # type: ignore[assignment]
@@ -322,6 +328,7 @@ class JointPPO(PPO):
         st.clear()
         losses = {key: value / max(num_updates, 1) for key, value in sums.items()}
         losses["style_reward"] = self.style_reward_mean
+        self.last_losses = dict(losses)
         return losses
 
     def _adapt_learning_rate(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> None:

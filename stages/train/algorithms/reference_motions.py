@@ -1,13 +1,16 @@
 """Reference AMP windows for the discriminator: 10 consecutive frames s̄_t, always inside one clip.
 
-Reads the motion_retarget table (``motions.parquet``: one row per frame with a clip id, the time
-and ``amp_state`` as a fixed-size list of 67) from a path or an in-memory ``pyarrow.Table``.
+Reads the motion_retarget table (``motions.parquet``: one row per frame with the clip name
+``clip``, the ``time`` and ``amp_state`` as a fixed-size list of 67) from a path or an in-memory
+``pyarrow.Table``. Where the schema metadata states the AMP layout and joint velocity scale
+(motion_retarget writes ``amp_layout`` and ``joint_vel_scale``), they must match shared/amp_state.py.
 Frames are ordered by (clip, time); a window never spans two clips, and clips shorter than the
 window contribute no windows.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -66,7 +69,7 @@ class ReferenceMotions:
         window: int = 10,
         frame_dt: float | None = None,
         where: str = "motions table",
-        clip_column: str = "clip_id",
+        clip_column: str = "clip",
         time_column: str = "time",
         state_column: str = "amp_state",
         dt_tolerance: float = 0.01,
@@ -82,6 +85,7 @@ class ReferenceMotions:
                 raise ValueError(f"{where}: missing column '{column}' (have {table.column_names})")
         if table.num_rows == 0:
             raise ValueError(f"{where}: no rows")
+        _check_layout_metadata(table, where)
         state_type = table.schema.field(state_column).type
         if not (pa.types.is_fixed_size_list(state_type) or pa.types.is_list(state_type)):
             raise ValueError(f"{where}: column '{state_column}' must be a list of {amp_state.AMP_DIM}, got {state_type}")
@@ -121,6 +125,19 @@ class ReferenceMotions:
         if not starts:
             raise ValueError(f"{where}: no clip has {window} frames, so there is no reference window")
         return cls(torch.from_numpy(states), torch.from_numpy(np.concatenate(starts)).long(), window, used, where)
+
+
+def _check_layout_metadata(table: pa.Table, where: str) -> None:
+    """Reject reference states written with another s_t layout or joint velocity scale than train uses."""
+    meta = {k.decode(): v.decode() for k, v in (table.schema.metadata or {}).items()}
+    if "amp_layout" in meta:
+        layout = [tuple(item) for item in json.loads(meta["amp_layout"])]
+        if layout != [tuple(item) for item in amp_state.LAYOUT]:
+            raise ValueError(f"{where}: schema amp_layout {layout} differs from shared/amp_state.py {list(amp_state.LAYOUT)}")
+    if "joint_vel_scale" in meta and float(meta["joint_vel_scale"]) != amp_state.JOINT_VEL_SCALE:
+        raise ValueError(
+            f"{where}: schema joint_vel_scale {meta['joint_vel_scale']} differs from {amp_state.JOINT_VEL_SCALE}"
+        )
 
 
 def load_reference_motions(source: str | Path | pa.Table, window: int = 10, frame_dt: float | None = None,
