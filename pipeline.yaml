@@ -27,6 +27,23 @@ stages:
       - artifacts/terrain_gen/preview.png
       - artifacts/terrain_gen/profiles.png
 
+  train:
+    entry: stages.train.stage:run
+    params:
+      model: {actor: parkourformer}
+    deps:
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/terrain_gen/tiles.parquet
+      - artifacts/motion_retarget/motions.parquet
+    outs:
+      - artifacts/train/checkpoints
+      - artifacts/train/metrics.parquet
+      - artifacts/train/tensorboard
+      - artifacts/train/curves.png
+      - artifacts/train/policy.onnx
+      - artifacts/train/train_cfg.json
+      - artifacts/train/train_tiles.parquet
+
 profiles:
   smoke:
     motion_retarget:
@@ -39,6 +56,13 @@ profiles:
       gaps: {platform: 1.0}
       boxes: {size: [0.4, 0.8], count: 8}
       obstacles: {count: 25}
+    train:
+      iterations: 2
+      num_steps_per_env: 8
+      save_interval: 1
+      env: {num_envs: 8}
+      ppo: {num_learning_epochs: 1, num_mini_batches: 2}
+      amp: {hidden_dims: [64, 32]}
   cpu:
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}

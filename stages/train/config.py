@@ -1,0 +1,132 @@
+"""The train stage's typed config: env, model, PPO, prediction loss and AMP.
+
+Everything the rsl-rl ``train_cfg`` dict needs is derived from this one
+dataclass (``rsl_rl_cfg``), so pipeline.yaml profiles and ``-s`` overrides are
+type-checked before a run starts.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import PurePosixPath
+from typing import Any, Literal
+
+from shared.config import require, to_dict
+from stages.train.algorithms.joint_ppo import AmpConfig, PredictionConfig
+from stages.train.env.config import EnvConfig
+
+ACTORS: dict[str, str] = {
+    "parkourformer": "stages.train.models.parkourformer:ParkourFormerActor",
+    "mlp": "stages.train.models.baselines:MLPActor",
+    "moe": "stages.train.models.baselines:MoEActor",
+    "transformer": "stages.train.models.baselines:TransformerActor",
+}
+"""Actor name (paper Table 1) -> rsl-rl class path."""
+
+
+@dataclass
+class PPOConfig:
+    """rsl-rl PPO settings (FACTS §6)."""
+
+    num_learning_epochs: int = 5
+    num_mini_batches: int = 4
+    clip_param: float = 0.2
+    gamma: float = 0.99
+    lam: float = 0.95
+    value_loss_coef: float = 1.0
+    """c1."""
+    entropy_coef: float = 0.008
+    """c3."""
+    learning_rate: float = 1e-3
+    max_grad_norm: float = 1.0
+    schedule: Literal["adaptive", "fixed"] = "adaptive"
+    desired_kl: float = 0.01
+
+    def __post_init__(self) -> None:
+        require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
+        require(self.num_mini_batches >= 1, "num_mini_batches", "must be >= 1")
+        require(self.learning_rate > 0, "learning_rate", "must be > 0")
+        require(0 < self.gamma <= 1 and 0 <= self.lam <= 1, "gamma", "gamma must be in (0, 1], lam in [0, 1]")
+
+
+@dataclass
+class ModelConfig:
+    """Which actor (Table 1) with which switches (Table 3), and the critic."""
+
+    actor: Literal["parkourformer", "mlp", "moe", "transformer"] = "parkourformer"
+    """Actor architecture."""
+    actor_kwargs: dict[str, Any] = field(default_factory=dict)
+    """Constructor keys of the chosen actor, e.g. {rgbd_query: false} or {future_to_action: false}."""
+    init_noise_std: float = 1.0
+    """Initial action std of the Gaussian policy."""
+    critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
+    """Asymmetric critic MLP on the privileged observations."""
+
+    def __post_init__(self) -> None:
+        require(self.init_noise_std > 0, "init_noise_std", "must be > 0")
+        require(all(h > 0 for h in self.critic_hidden_dims), "critic_hidden_dims", "must be positive")
+
+
+@dataclass
+class TrainConfig:
+    """The train stage."""
+
+    seed: int = 0
+    """Seed of torch and the env."""
+    iterations: int = 1000
+    """PPO iterations (each: num_steps_per_env x num_envs samples, then one update)."""
+    num_steps_per_env: int = 24
+    """Rollout length per iteration."""
+    save_interval: int = 50
+    """Checkpoint every this many iterations (and at the end)."""
+    device: str = "cpu"
+    """Torch device; under torchrun each rank uses cuda:<LOCAL_RANK>."""
+    torch_threads: int = 2
+    """Torch intra-op threads of the learner."""
+    resume_from: str | None = None
+    """A checkpoint under artifacts/ (e.g. artifacts/train/checkpoints/model_300.pt) to continue from."""
+    export_onnx: bool = True
+    """Write policy.onnx (with the deploy metadata) after training."""
+    terrain_types: tuple[str, ...] = ()
+    """Tile types to train on (empty: all of tiles.parquet)."""
+    max_row: int | None = None
+    """Highest difficulty row to train on (None: all rows); the curriculum moves within rows 0..max_row."""
+    env: EnvConfig = field(default_factory=EnvConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    prediction: PredictionConfig = field(default_factory=PredictionConfig)
+    amp: AmpConfig = field(default_factory=AmpConfig)
+
+    def __post_init__(self) -> None:
+        require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")
+        require(self.num_steps_per_env >= 3, "num_steps_per_env", "must be >= 3 (2-step prediction targets)")
+        require(self.save_interval >= 1, "save_interval", "must be >= 1")
+        require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
+        require(self.max_row is None or self.max_row >= 0, "max_row", "must be >= 0")
+        if self.resume_from is not None:
+            p = PurePosixPath(self.resume_from)
+            require(not p.is_absolute() and ".." not in p.parts and p.parts[:1] == ("artifacts",),
+                    "resume_from", f"must be a path under artifacts/, got {self.resume_from!r}")
+
+    def rsl_rl_cfg(self, motion_file: str, device: str) -> dict[str, Any]:
+        """The ``train_cfg`` dict of rsl-rl's OnPolicyRunner."""
+        amp = to_dict(self.amp)
+        amp["motion_file"] = motion_file
+        amp["step_dt"] = 0.02  # the env's control step: style weight is per second like the env's rewards
+        ppo = to_dict(self.ppo)
+        return {
+            "num_steps_per_env": self.num_steps_per_env,
+            "save_interval": self.save_interval,
+            "obs_groups": {"actor": ["policy", "depth"] if self.env.depth.enabled else ["policy"],
+                           "critic": ["critic", "height_scan"], "amp": ["amp"]},
+            "algorithm": {"class_name": "stages.train.algorithms.joint_ppo:JointPPO", **ppo,
+                          "prediction_cfg": to_dict(self.prediction), "amp_cfg": amp},
+            "actor": {"class_name": ACTORS[self.model.actor],
+                      "distribution_cfg": {"class_name": "GaussianDistribution",
+                                           "init_std": self.model.init_noise_std, "std_type": "scalar"},
+                      **self.model.actor_kwargs},
+            "critic": {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": list(self.model.critic_hidden_dims),
+                       "obs_normalization": True},
+            "multi_gpu": None,
+            "check_for_nan": True,
+        }

@@ -1,0 +1,128 @@
+"""Stage train: ParkourFormer (or a baseline) with joint PPO + AMP + future prediction.
+
+Reads terrain_gen's heightfield and tiles and motion_retarget's motions, runs
+rsl-rl's on-policy loop over the batched MuJoCo env, and writes
+``artifacts/train/``:
+
+- ``checkpoints/model_<it>.pt``: actor, critic, optimisers, discriminator (tensors only);
+- ``metrics.parquet``: one row per iteration with every loss, reward term,
+  curriculum level and episode metric; ``tensorboard/``: the same as events;
+- ``curves.png``; ``policy.onnx`` with the deploy metadata; ``train_cfg.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.parquet as pq
+import torch
+
+from shared import g1, policy_obs
+from shared.config import build, to_dict
+from shared.pipeline.context import StageContext
+from stages.train.config import TrainConfig
+from stages.train.curves import plot_curves
+from stages.train.env import ParkourEnv
+from stages.train.env.config import EnvConfig
+from stages.train.models import export_onnx
+from stages.train.runner import TrainRunner
+
+TERRAIN = "artifacts/terrain_gen/terrain.npz"
+TILES = "artifacts/terrain_gen/tiles.parquet"
+MOTIONS = "artifacts/motion_retarget/motions.parquet"
+
+
+def select_tiles(src: Path, dst: Path, types: tuple[str, ...], max_row: int | None) -> int:
+    """Write the tiles to train on (columns of ``types``, rows <= ``max_row``), renumbered densely."""
+    table = pq.read_table(src)
+    known = sorted(set(table["type"].to_pylist()))
+    unknown = [t for t in types if t not in known]
+    if unknown:
+        raise ValueError(f"train.terrain_types: unknown type(s) {unknown} in {src.name} (have {known})")
+    if types:
+        table = table.filter(pc.is_in(table["type"], pa.array(list(types))))
+    if max_row is not None:
+        table = table.filter(pc.less_equal(table["row"], max_row))
+    if table.num_rows == 0:
+        raise ValueError(f"train.max_row: no tile of {src.name} is left (max_row={max_row}, types={list(types)})")
+    cols = sorted(set(table["col"].to_pylist()))
+    table = table.set_column(table.column_names.index("col"), "col",
+                             pa.array([cols.index(c) for c in table["col"].to_pylist()], table.schema.field("col").type))
+    pq.write_table(table, dst)
+    return table.num_rows
+
+
+def deploy_metadata(cfg: TrainConfig) -> dict:
+    """What the robot side needs besides the network, at full float precision (FACTS §8)."""
+    a = g1.ACTUATORS
+    return {
+        "joint_names": list(g1.JOINT_NAMES),
+        "kp": a.kp.tolist(), "kd": a.kd.tolist(), "effort_limit": a.effort_limit.tolist(),
+        "action_scale": a.action_scale.tolist(), "default_joint_pos": g1.DEFAULT_JOINT_POS.tolist(),
+        "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
+        "policy_obs_layout": [list(x) for x in policy_obs.LAYOUT], "policy_obs_scales": policy_obs.SCALES,
+        "history_frames": policy_obs.HISTORY, "actor": cfg.model.actor,
+        "depth": {"enabled": cfg.env.depth.enabled, "shape": [1, 18, 32], "near": cfg.env.depth.near,
+                  "far": cfg.env.depth.far},
+    }
+
+
+def run(cfg: TrainConfig, ctx: StageContext) -> None:
+    torch.manual_seed(cfg.seed)
+    torch.set_num_threads(cfg.torch_threads)
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    rank = int(os.environ.get("RANK", "0"))
+    device = f"cuda:{os.environ.get('LOCAL_RANK', '0')}" if world > 1 else cfg.device
+
+    tiles = ctx.out("train_tiles.parquet")
+    n_tiles = select_tiles(ctx.dep(TILES), tiles, cfg.terrain_types, cfg.max_row)
+    env_cfg = to_dict(cfg.env)
+    env_cfg.update(seed=cfg.seed + rank, device=device)
+    env_cfg["terrain"].update(heightfield=str(ctx.dep(TERRAIN)), tiles=str(tiles))
+    env = ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
+    print(f"train: {cfg.env.num_envs} envs on {n_tiles} tiles, actor {cfg.model.actor}, "
+          f"{cfg.iterations} iterations x {cfg.num_steps_per_env} steps", flush=True)
+
+    train_cfg = cfg.rsl_rl_cfg(str(ctx.dep(MOTIONS)), device)
+    ckpt_dir = ctx.out("checkpoints/x").parent
+    resume_it = 0
+    if rank == 0:
+        train_cfg["logger"] = {"class_name": "stages.train.metrics:MetricsWriter",
+                               "metrics_path": str(ctx.out("metrics.parquet")),
+                               "tensorboard_dir": str(ctx.out("tensorboard/x").parent),
+                               "total_iterations": cfg.iterations}
+        ctx.out("train_cfg.json").write_text(json.dumps({"stage": to_dict(cfg), "rsl_rl": train_cfg}, indent=1))
+    runner = TrainRunner(env, train_cfg, log_dir=str(ckpt_dir) if rank == 0 else None, device=device)
+    if cfg.resume_from is not None:
+        src = ctx.repo_root / cfg.resume_from
+        if not src.is_file():
+            raise FileNotFoundError(f"train.resume_from: {cfg.resume_from} does not exist")
+        runner.load(str(src))
+        resume_it = runner.current_learning_iteration
+        print(f"train: resumed from {cfg.resume_from} at iteration {resume_it}", flush=True)
+    if rank == 0:
+        train_cfg["logger"]["first_iteration"] = resume_it
+    runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
+    env.close()
+    if rank != 0:
+        return
+
+    metrics = pq.read_table(ctx.out("metrics.parquet"))
+    plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
+    if cfg.export_onnx:
+        export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg))
+    _summary(metrics)
+
+
+def _summary(metrics: pa.Table) -> None:
+    """Print first/last values of the headline metrics to the log."""
+    for col in ("Train/mean_episode_length", "Train/mean_reward", "metrics/tracking_vel", "Loss/prediction",
+                "curriculum/mean_level"):
+        if col in metrics.column_names:
+            vals = [v for v in metrics[col].to_pylist() if v is not None]
+            if vals:
+                print(f"train: {col}: first {vals[0]:.4f}  last {vals[-1]:.4f}", flush=True)
