@@ -4,9 +4,11 @@ env count, 4 physics steps per control step) measured in the same run.
 
 Writes artifacts/bench/env_step.json: steps_per_s_{proprio,depth}_<N>, raw_steps_per_s_<N>,
 ratio_proprio_vs_raw_<N> (target >= 0.6 at 256), ratio_depth_overhead_<N> (extra time of the
-depth step over the proprio step, target <= 0.25 at 256). Each figure is the best of a few
-repeats (the machine is shared; the best run is the least disturbed one).
-Usage: python benchmarks/env_step.py [--envs 64 256 1024] [--steps 20]
+depth step over the proprio step, target <= 0.25 at 256), on the env's default flat grid; with
+``--terrain DIR`` (terrain_gen's artifacts) the same figures on that terrain too, named
+``..._terrain_<N>``. Each figure is the best of a few interleaved repeats (the machine is shared;
+the best run is the least disturbed one).
+Usage: python benchmarks/env_step.py [--envs 64 256 1024] [--steps 10] [--terrain artifacts/terrain_gen]
 """
 
 from __future__ import annotations
@@ -40,11 +42,15 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--nthread", type=int, default=0)
+    ap.add_argument("--terrain", type=Path, default=None, help="terrain_gen output folder (terrain.npz, tiles.parquet)")
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/env_step.json")
     args = ap.parse_args()
+    grounds = {"": {}}
+    if args.terrain is not None:
+        grounds["_terrain"] = {"heightfield": str(args.terrain / "terrain.npz"), "tiles": str(args.terrain / "tiles.parquet")}
     out: dict[str, float] = {}
-    for n in args.envs:
-        envs = {mode: ParkourEnv(build(EnvConfig, {"num_envs": n, "nthread": args.nthread,
+    for (suffix, terrain), n in ((g, n) for g in grounds.items() for n in args.envs):
+        envs = {mode: ParkourEnv(build(EnvConfig, {"num_envs": n, "nthread": args.nthread, "terrain": terrain,
                                                    "depth": {"enabled": mode == "depth"}}))
                 for mode in ("proprio", "depth")}
         actions = torch.zeros(n, envs["proprio"].num_actions)
@@ -61,12 +67,13 @@ def main() -> None:
                 rates[k] = max(rates[k], rate(f, n, args.steps))
         for e in envs.values():
             e.close()
-        out[f"steps_per_s_proprio_{n}"] = round(rates["proprio"], 1)
-        out[f"steps_per_s_depth_{n}"] = round(rates["depth"], 1)
-        out[f"raw_steps_per_s_{n}"] = round(rates["raw"], 1)
-        out[f"ratio_proprio_vs_raw_{n}"] = round(rates["proprio"] / rates["raw"], 3)
-        out[f"ratio_depth_overhead_{n}"] = round(rates["proprio"] / rates["depth"] - 1.0, 3)
-        print({k: v for k, v in out.items() if k.endswith(f"_{n}")}, flush=True)
+        key = f"{suffix}_{n}"
+        out[f"steps_per_s_proprio{key}"] = round(rates["proprio"], 1)
+        out[f"steps_per_s_depth{key}"] = round(rates["depth"], 1)
+        out[f"raw_steps_per_s{key}"] = round(rates["raw"], 1)
+        out[f"ratio_proprio_vs_raw{key}"] = round(rates["proprio"] / rates["raw"], 3)
+        out[f"ratio_depth_overhead{key}"] = round(rates["proprio"] / rates["depth"] - 1.0, 3)
+        print({k: v for k, v in out.items() if k.endswith(key)}, flush=True)
     out["num_threads"] = float(torch.get_num_threads())
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1, sort_keys=True) + "\n")

@@ -14,7 +14,7 @@ from rsl_rl.env import VecEnv
 from shared import amp_state as amp
 from shared import policy_obs as pobs
 from shared.config import ConfigError, build
-from shared.g1 import DEFAULT_JOINT_POS
+from shared.g1 import DEFAULT_JOINT_POS, JOINT_INDEX
 from shared.heightfield import Heightfield
 from stages.train.env import EnvConfig, ParkourEnv, curriculum, rewards
 from stages.train.env.config import RewardConfig
@@ -86,18 +86,71 @@ def test_obs_order_matches_paper(env4: ParkourEnv) -> None:
     assert torch.allclose(obs["policy"][:, -2 * 96:-96], env.policy_history.buf[:, -2])  # previous frame before
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "shared/g1's model with the FACTS §1 PD gains is passively unstable in the default pose: with zero "
-    "action (targets = default pose) it tips forward about the ankles and falls after ~1.5 s, in the env "
-    "and in a bare mj_step loop of build_mujoco_model() alike; reported to the G1 owner"))
-def test_default_pose_zero_action_stands_5s() -> None:
+def test_default_pose_zero_action_falls_and_terminates() -> None:
+    """Pure PD at the default pose cannot stand: the derived 10 Hz gains give each ankle 28.5 N*m/rad,
+    2 x 28.5 = 57 N*m/rad against m*g*h ~ 206 N*m/rad of the body over the ankles, so the robot tips over
+    in ~1.5 s (physics, not a bug). The env must end that episode as a termination, not a time-out."""
+    env = make_env(2, terminations={"torso_contact": False})  # left: tilt, height (and bounds, out of reach)
+    ended_at = torch.zeros(2, dtype=torch.long)
+    for step in range(1, 151):  # 3 s at 50 Hz
+        _, _, dones, extras = env.step(torch.zeros(2, 29))
+        assert not extras["time_outs"].any() and extras["log"]["/env/unstable_resets"] == 0.0
+        assert extras["log"]["/env/terminated"] == float(dones.float().mean())
+        ended_at = torch.where(dones & (ended_at == 0), torch.full_like(ended_at, step), ended_at)
+    assert (ended_at > 0).all(), "still standing after 3 s with zero action"
+    assert (ended_at > 25).all(), ended_at  # it does stand for a moment
+
+
+def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor) -> torch.Tensor:
+    """A hand-written stance controller that reads only the policy observation [N, 8*96].
+
+    From the newest frame: the base pitch / lateral lean from projected gravity, and the ankle and
+    hip joint positions relative to the default pose. Ankle targets push against the ankles' own
+    deflection (a virtual stiffness above m*g*h) and against the lean; hip pitch targets level the
+    pelvis. Returned as actions [N, 29] (target offset / action scale).
+    """
+    j, sl = JOINT_INDEX, pobs.SLICES
+    frame = obs[:, -pobs.OBS_DIM:]
+    g = frame[:, sl["projected_gravity"]] / pobs.SCALES["projected_gravity"]
+    q = frame[:, sl["joint_pos"]] / pobs.SCALES["joint_pos"]
+    pitch = torch.atan2(g[:, 0], -g[:, 2])  # > 0: leaning forward (nose down)
+    left = torch.atan2(g[:, 1], -g[:, 2])  # > 0: leaning to the left
+    offset = torch.zeros_like(q)
+    for side in ("left", "right"):
+        ap, ar, hp = (j[f"{side}_{name}_joint"] for name in ("ankle_pitch", "ankle_roll", "hip_pitch"))
+        offset[:, ap] = -4.0 * q[:, ap] + 6.0 * pitch
+        offset[:, ar] = -4.0 * q[:, ar] - 4.0 * left
+        offset[:, hp] = 2.0 * pitch
+    return offset / action_scale
+
+
+def test_balance_feedback_from_policy_obs_stands_5s() -> None:
+    """The zero-action fall above is caught by feedback computed from obs["policy"] alone and sent
+    through env.step: this checks the action pipeline (delta x scale around the default pose), the
+    signs of projected gravity and joint positions in the observation, and that a standing robot
+    is not terminated."""
     env = make_env(2)
-    z = []
+    obs = env.get_observations()
+    z, tilt = [], []
     for _ in range(250):  # 5 s at 50 Hz
-        _, _, dones, _ = env.step(torch.zeros(2, 29))
-        assert not dones.any(), "robot fell (terminated) before 5 s"
-        z.append(env.backend.state("qpos")[:, 2].clone())
-    assert float(torch.stack(z).min()) > 0.6
+        obs, _, dones, _ = env.step(_balance_actions(obs["policy"], env.action_scale))
+        assert not dones.any(), f"terminated at step {len(z)}"
+        s = env._read_state()
+        z.append(s.base_pos[:, 2])
+        tilt.append(torch.acos(-s.projected_gravity[:, 2]))
+    assert float(torch.stack(z).min()) > 0.7 and float(torch.stack(tilt).max()) < 0.15
+    drift = (env.backend.state("qpos")[:, :2].float() - env.spawn_xy).norm(dim=-1)
+    assert float(drift.max()) < 0.15
+    # the same controller with the gravity signs flipped falls: the test can tell a sign error
+    env = make_env(2)
+    obs = env.get_observations()
+    for _ in range(250):
+        o = obs["policy"].clone().view(2, pobs.HISTORY, pobs.OBS_DIM)
+        o[..., pobs.SLICES["projected_gravity"]] *= torch.tensor([-1.0, -1.0, 1.0])
+        obs, _, dones, _ = env.step(_balance_actions(o.view(2, -1), env.action_scale))
+        if dones.any():
+            break
+    assert dones.any()
 
 
 def test_each_env_spawns_on_its_own_tile() -> None:
@@ -244,6 +297,99 @@ def test_depth_of_known_step_matches_mj_ray(tmp_path) -> None:
     # the processed image is the normalised, blurred depth
     img = env.depth_camera.render(cam_pos, cam_mat)
     assert img.shape == (3, 1, 18, 32) and 0 <= float(img.min()) and float(img.max()) <= 1
+
+
+def _look(yaw: float, pitch: float) -> np.ndarray:
+    """[3, 3] camera-to-world rotation of a MuJoCo camera (x right, y up, -z forward) at yaw, pitch down."""
+    fwd = np.array([math.cos(yaw) * math.cos(pitch), math.sin(yaw) * math.cos(pitch), -math.sin(pitch)])
+    left = np.array([-math.sin(yaw), math.cos(yaw), 0.0])
+    return np.stack([-left, np.cross(fwd, left), -fwd], axis=1)
+
+
+def test_depth_kernel_matches_mj_ray_on_bumpy_terrain() -> None:
+    """Random bumps (no cell planar, so the triangle split matters), a ramp, a pit and the grid's
+    edge (no ground beyond it), seen from random camera poses, some looking up or out of the grid."""
+    from mujoco.batch import Batch
+
+    from shared.g1 import build_mujoco_model
+    from stages.train.env.config import DepthConfig
+    from stages.train.env.depth import camera_rays
+    from stages.train.env.raycast import cast_depth, terrain_blocks
+
+    rng = np.random.default_rng(3)
+    res, n = 0.05, 97
+    xs = -2.0 + np.arange(n) * res
+    h = rng.uniform(0.0, 0.04, (n, n)).astype(np.float32)  # [y, x]
+    h[:, xs > 0.5] += (0.3 * (xs[xs > 0.5] - 0.5)).astype(np.float32)  # ramp
+    h[20:40, 10:30] -= 0.6  # pit
+    field = Heightfield(h, res, (-2.0, -2.0))
+    envs = 24
+    xy = rng.uniform(-2.3, 2.3, (envs, 2))  # some cameras outside the grid
+    pos = np.concatenate([xy, rng.uniform(0.2, 1.5, (envs, 1)) + 0.3], axis=1)
+    rot = np.stack([_look(rng.uniform(-math.pi, math.pi), rng.uniform(-0.3, 1.4)) for _ in range(envs)])
+    rays = camera_rays(DepthConfig()).double().numpy()  # [R, 3]
+    near, far = 0.1, 2.5
+    depth = np.empty((envs, len(rays)), np.float32)
+    blocks = terrain_blocks(field.heights)
+    cast_depth(*blocks[:3], *blocks.shape, -2.0, -2.0, res, pos, rot, rays, near, far, depth)
+
+    batch = Batch(build_mujoco_model(field), envs)
+    batch.forward()
+    dirs = np.einsum("nij,rj->nri", rot, rays)  # [N, R, 3], unit optical-axis component
+    length = np.linalg.norm(dirs, axis=-1)
+    group = np.zeros(6, np.uint8)
+    group[0] = 1  # the ground
+    dist, _ = batch.ray(pos[:, None, :], dirs / length[..., None], geomgroup=group)
+    ref = np.where(dist < 0, far, dist / length)
+    ref = np.clip(ref, near, far)
+    assert 0.2 < (ref < far).mean() < 0.95  # hits and misses both
+    err = np.abs(depth - ref)
+    assert err.max() < 1e-3, f"max error {err.max():.5f} m at {np.unravel_index(err.argmax(), err.shape)}"
+
+
+def test_depth_image_processing() -> None:
+    import torch.nn.functional as F
+
+    from stages.train.env.depth_image import BLUR_TAPS, process_depth
+
+    rng = np.random.default_rng(0)
+    near, far = 0.1, 2.5
+    raw = rng.uniform(0.3, 2.0, (3, 18, 32)).astype(np.float32)
+    raw[:, :, 16:] = 2.4  # a depth edge down the middle
+    none4, none3 = np.zeros((0, 2, 0, 0), np.float32), np.zeros((0, 0, 0), np.float32)
+
+    def run(uniform=none4, normal=none3, edge=0.0, drop=0.0, std=0.0, blur=True, delayed=(False,) * 3,
+            previous=None):
+        prev = np.full_like(raw, 0.5) if previous is None else previous
+        out = np.empty_like(raw)
+        process_depth(raw, uniform, normal, edge, 0.1, drop, std, near, far, blur, np.array(delayed), prev, out)
+        return out, prev
+
+    # clean: blur (3x3 Gaussian, sigma 1, edges replicated) then normalise, as torch computes it
+    taps = torch.tensor(BLUR_TAPS)
+    kernel = (taps[:, None] * taps[None, :]).view(1, 1, 3, 3)
+    ref = F.conv2d(F.pad(torch.from_numpy(raw)[:, None], (1, 1, 1, 1), mode="replicate"), kernel)[:, 0]
+    ref = ((ref - near) / (far - near)).clamp(0, 1).numpy()
+    out, prev = run()
+    assert abs(float(kernel.sum()) - 1.0) < 1e-6 and np.allclose(out, ref, atol=1e-5)
+    assert np.allclose(prev, out)  # the undelayed image becomes the next "previous"
+    unblurred, _ = run(blur=False)
+    assert np.allclose(unblurred, (raw - near) / (far - near), atol=1e-6)
+    # latency: a delayed env sees the previous image, and the new one is kept for the next frame
+    old = np.full_like(raw, 0.25)
+    out, prev = run(delayed=(False, True, False), previous=old.copy())
+    assert np.allclose(out[1], 0.25) and np.allclose(out[[0, 2]], ref[[0, 2]], atol=1e-5)
+    assert np.allclose(prev[1], ref[1], atol=1e-5)
+    # noise models: holes and edge artifacts read far, where their draw falls below the probability
+    u = rng.uniform(0, 1, (3, 2, 18, 32)).astype(np.float32)
+    holes, _ = run(uniform=u, drop=0.3, blur=False)
+    assert np.array_equal(holes == 1.0, (u[:, 1] < 0.3) | (raw >= far))
+    edges, _ = run(uniform=u, edge=1.0, blur=False)
+    at_edge = np.zeros(raw.shape, bool)
+    at_edge[:, :, 15:17] = True  # both sides of the jump (the random half has jumps of its own)
+    assert (edges[at_edge] == 1.0).all() and np.allclose(edges[:, :, 17:], (2.4 - near) / (far - near))
+    noisy, _ = run(normal=np.full_like(raw, 1.0), std=0.05, blur=False)
+    assert np.allclose(noisy, (np.minimum(raw + 0.05, far) - near) / (far - near), atol=1e-6)
 
 
 def test_tiles_parquet_errors(tmp_path) -> None:

@@ -225,10 +225,6 @@ class DepthConfig:
     """Columns removed from the right."""
     blur: bool = True
     """Gaussian blur k3 sigma 1 after cropping."""
-    coarse_samples: int = 12
-    """March samples between the per-env terrain height bounds (first bracket of the hit)."""
-    refine_iters: int = 5
-    """Regula-falsi (Illinois) iterations inside the bracket."""
     update_every: int = 1
     """Refresh the image every this many control steps (1 = 50 Hz)."""
     noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
@@ -240,8 +236,6 @@ class DepthConfig:
         require(0 < self.near < self.far, "near", f"need 0 < near < far, got {self.near}, {self.far}")
         require(self.crop_top + self.crop_bottom < self.height, "crop_top", "crop removes every row")
         require(self.crop_left + self.crop_right < self.width, "crop_left", "crop removes every column")
-        require(self.coarse_samples >= 2, "coarse_samples", f"must be >= 2, got {self.coarse_samples}")
-        require(self.refine_iters >= 0, "refine_iters", "must be >= 0")
         require(self.update_every >= 1, "update_every", "must be >= 1")
 
     @property
@@ -379,7 +373,7 @@ class EnvConfig:
     backend: Literal["cpu", "warp"] = "cpu"
     """Physics backend: CPU MuJoCo (mujoco.batch.Batch) or MuJoCo-Warp."""
     nthread: int = 0
-    """CPU backend threads (0 = all cores)."""
+    """Threads of the CPU backend's batch and of the depth kernels (0 = all cores)."""
     device: str = "cpu"
     """Torch device of the observations and actions."""
     seed: int = 0

@@ -165,7 +165,7 @@ class ParkourEnv(VecEnv):
                            if cfg.reference_init.motions is not None and cfg.reference_init.probability > 0 else None)
         self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
                                          cfg.observations.height_scan.resolution, dev)
-        self.depth_camera = DepthCamera(cfg.depth, self.hmap, n, g, dev) if cfg.depth.enabled else None
+        self.depth_camera = DepthCamera(cfg.depth, self.hmap, n, g, dev, cfg.nthread) if cfg.depth.enabled else None
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None
