@@ -4,7 +4,9 @@ env count, 4 physics steps per control step) measured in the same run.
 
 Writes artifacts/bench/env_step.json: steps_per_s_{proprio,depth}_<N>, raw_steps_per_s_<N>,
 ratio_proprio_vs_raw_<N> (target >= 0.6 at 256), ratio_depth_overhead_<N> (extra time of the
-depth step over the proprio step, target <= 0.25 at 256), on the env's default flat grid; with
+depth step over the proprio step, target <= 0.25 at 256), raw_cores_busy_<N> (CPU seconds per
+second the raw batch got: below the thread count when other processes hold the cores), on the
+env's default flat grid; with
 ``--terrain DIR`` (terrain_gen's artifacts) the same figures on that terrain too, named
 ``..._terrain_<N>``. Each figure is the best of a few interleaved repeats (the machine is shared;
 the best run is the least disturbed one).
@@ -28,12 +30,13 @@ from shared.config import build  # noqa: E402
 from stages.train.env import EnvConfig, ParkourEnv  # noqa: E402
 
 
-def rate(fn, n_envs: int, steps: int) -> float:
-    """Control steps/s (env-steps summed over envs) of ``steps`` calls of fn."""
-    t = time.perf_counter()
+def rate(fn, n_envs: int, steps: int) -> tuple[float, float]:
+    """(control steps/s (env-steps summed over envs), cores busy: process CPU s per wall s) of ``steps`` calls of fn."""
+    t, c = time.perf_counter(), time.process_time()
     for _ in range(steps):
         fn()
-    return n_envs * steps / (time.perf_counter() - t)
+    wall = time.perf_counter() - t
+    return n_envs * steps / wall, (time.process_time() - c) / wall
 
 
 def main() -> None:
@@ -58,19 +61,22 @@ def main() -> None:
         fns = {"raw": lambda b=batch, k=envs["proprio"].decimation: b.step(nstep=k),
                "proprio": lambda e=envs["proprio"], a=actions: e.step(a),
                "depth": lambda e=envs["depth"], a=actions: e.step(a)}
-        rates = dict.fromkeys(fns, 0.0)
+        rates, cores = dict.fromkeys(fns, 0.0), dict.fromkeys(fns, 0.0)
         for f in fns.values():  # warm-up
             f()
         # interleaved repeats, best of each: the three see the same machine load
         for _ in range(args.repeats):
             for k, f in fns.items():
-                rates[k] = max(rates[k], rate(f, n, args.steps))
+                r, c = rate(f, n, args.steps)
+                if r > rates[k]:
+                    rates[k], cores[k] = r, c
         for e in envs.values():
             e.close()
         key = f"{suffix}_{n}"
         out[f"steps_per_s_proprio{key}"] = round(rates["proprio"], 1)
         out[f"steps_per_s_depth{key}"] = round(rates["depth"], 1)
         out[f"raw_steps_per_s{key}"] = round(rates["raw"], 1)
+        out[f"raw_cores_busy{key}"] = round(cores["raw"], 2)  # < nthread: other processes took the cores
         out[f"ratio_proprio_vs_raw{key}"] = round(rates["proprio"] / rates["raw"], 3)
         out[f"ratio_depth_overhead{key}"] = round(rates["proprio"] / rates["depth"] - 1.0, 3)
         print({k: v for k, v in out.items() if k.endswith(key)}, flush=True)

@@ -60,6 +60,11 @@ def test_vecenv_interface_and_obs_dims(env4: ParkourEnv) -> None:
     # the terminal AMP state equals the newest AMP frame for envs that did not reset
     assert torch.allclose(extras["amp_terminal"][alive], obs["amp"][alive, -67:])
     assert 0.0 <= float(obs["depth"].min()) and float(obs["depth"].max()) <= 1.0
+    # the kernels were compiled at construction for the argument types the steps pass (no JIT in a step)
+    from stages.train.env.depth_image import process_depth
+    from stages.train.env.raycast import cast_depth
+
+    assert len(cast_depth.signatures) == 1 and len(process_depth.signatures) == 1
 
 
 def test_obs_order_matches_paper(env4: ParkourEnv) -> None:
