@@ -64,6 +64,18 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
   cpu:
+    # <= 30 min on 2 cores: 256 envs, rows 0-2 of every type, a smaller discriminator and
+    # fewer epochs than the paper, no pushes/joint offsets so a CPU budget can show learning.
+    train:
+      iterations: 250
+      save_interval: 50
+      max_row: 2
+      env:
+        num_envs: 256
+        randomization: {pushes: false, joint_offsets: false}
+      model: {init_noise_std: 0.4}
+      ppo: {num_learning_epochs: 3, num_mini_batches: 3}
+      amp: {hidden_dims: [256, 128]}
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}
       min_kept_s: 120.0
@@ -79,3 +91,9 @@ profiles:
       min_kept_s: 300.0
       require_all_kinds: true
     terrain_gen: {num_rows: 10, num_cols: 9, tile_size: 8.0, resolution: 0.05}
+    # The paper's scale (Sec. 4.1): 4096 envs, 30k iterations, on a GPU with MuJoCo-Warp.
+    train:
+      iterations: 30000
+      save_interval: 500
+      device: cuda
+      env: {num_envs: 4096, backend: warp, device: cuda}
