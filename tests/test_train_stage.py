@@ -1,0 +1,98 @@
+"""The train stage end to end: a smoke run through the real pipeline, then resume and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import onnx
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+from shared.config import ConfigError, build
+from stages.train.config import TrainConfig
+from stages.train.stage import select_tiles
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the project (code + pipeline.yaml) where the smoke pipeline has run up to train."""
+    dst = tmp_path_factory.mktemp("train") / "repo"
+    shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
+                           "--to", "train"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    return dst
+
+
+def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
+    out = repo / "artifacts/train"
+    ckpts = sorted((out / "checkpoints").glob("model_*.pt"))
+    assert [c.name for c in ckpts] == ["model_0.pt", "model_1.pt"]
+    saved = torch.load(ckpts[-1], weights_only=True)
+    assert saved["iter"] == 1 and "discriminator_state_dict" in saved and "actor_state_dict" in saved
+
+    metrics = pq.read_table(out / "metrics.parquet")
+    assert metrics["iteration"].to_pylist() == [0, 1]
+    for col in ("Loss/surrogate", "Loss/value", "Loss/prediction", "Loss/amp", "Loss/disc_reference",
+                "Train/mean_episode_length", "reward/alive", "curriculum/mean_level", "metrics/tracking_vel"):
+        assert col in metrics.column_names, col
+    losses = [c for c in metrics.column_names if c.startswith("Loss/")]
+    assert all(math.isfinite(v) for c in losses for v in metrics[c].to_pylist()), losses
+    assert (out / "curves.png").stat().st_size > 10_000
+    assert list((out / "tensorboard").glob("events.out.tfevents.*"))
+
+    model = onnx.load(out / "policy.onnx")
+    meta = {p.key: p.value for p in model.metadata_props}
+    assert json.loads(meta["joint_names"])[0] == "left_hip_pitch_joint"
+    assert len(json.loads(meta["kp"])) == 29 and json.loads(meta["control_dt"]) == 0.02
+    cfg = json.loads((out / "train_cfg.json").read_text())
+    assert cfg["rsl_rl"]["algorithm"]["class_name"].endswith("JointPPO")
+
+
+def test_resume_continues_from_checkpoint(repo: Path) -> None:
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
+                           "train", "-s", "train.resume_from=artifacts/train/checkpoints/model_1.pt"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    log = (repo / "artifacts/train/log.txt").read_text()
+    assert "resumed from artifacts/train/checkpoints/model_1.pt at iteration 2" in log
+    metrics = pq.read_table(repo / "artifacts/train/metrics.parquet")
+    assert metrics["iteration"].to_pylist() == [2, 3]
+    assert sorted(p.name for p in (repo / "artifacts/train/checkpoints").glob("model_*.pt")) == \
+        ["model_2.pt", "model_3.pt"]
+
+
+@pytest.mark.parametrize("params,message", [
+    ({"resume_from": "/etc/passwd"}, "resume_from: must be a path under artifacts/"),
+    ({"resume_from": "artifacts/../x.pt"}, "resume_from: must be a path under artifacts/"),
+    ({"model": {"actor": "lstm"}}, "train.model.actor: expected one of"),
+    ({"iterations": 0}, "iterations: must be >= 1"),
+    ({"ppo": {"learning_rate": -1.0}}, "learning_rate: must be > 0"),
+])
+def test_bad_config_names_the_field(params: dict, message: str) -> None:
+    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+        build(TrainConfig, params, "train")
+
+
+def test_select_tiles_filters_and_renumbers(tmp_path: Path) -> None:
+    rows = [(r, c, t) for c, t in enumerate(["Boxes", "Rough ground", "Up Stairs"]) for r in range(4)]
+    src = tmp_path / "tiles.parquet"
+    pq.write_table(pa.table({"row": [r for r, _, _ in rows], "col": [c for _, c, _ in rows],
+                             "type": [t for _, _, t in rows]}), src)
+    dst = tmp_path / "out.parquet"
+    assert select_tiles(src, dst, ("Rough ground", "Up Stairs"), 1) == 4
+    t = pq.read_table(dst)
+    assert sorted(set(t["col"].to_pylist())) == [0, 1] and max(t["row"].to_pylist()) == 1
+    with pytest.raises(ValueError, match=r"train.terrain_types: unknown type\(s\) \['Gaps'\]"):
+        select_tiles(src, dst, ("Gaps",), None)
