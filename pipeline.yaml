@@ -64,17 +64,17 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
   cpu:
-    # <= 30 min on 2 cores: 256 envs, rows 0-2 of every type, a smaller discriminator and
+    # <= 30 min on 2 cores: 384 envs, rows 0-2 of every type, a smaller discriminator and
     # fewer epochs than the paper, no pushes/joint offsets so a CPU budget can show learning.
     train:
-      iterations: 250
-      save_interval: 50
+      iterations: 175
+      save_interval: 25
       max_row: 2
       env:
-        num_envs: 256
+        num_envs: 384
         randomization: {pushes: false, joint_offsets: false}
-      model: {init_noise_std: 0.4}
-      ppo: {num_learning_epochs: 3, num_mini_batches: 3}
+      model: {init_noise_std: 0.5}
+      ppo: {num_learning_epochs: 3, num_mini_batches: 3, desired_kl: 0.05}
       amp: {hidden_dims: [256, 128]}
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}
