@@ -13,6 +13,8 @@ in ``policy_outputs``. The same function is what the ONNX export runs, so torch 
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+
 import torch
 import torch.nn as nn
 from rsl_rl.modules import EmpiricalNormalization, HiddenState
@@ -26,7 +28,7 @@ DEFAULT_DISTRIBUTION = {"class_name": "GaussianDistribution", "init_std": 1.0, "
 """Gaussian with a learned state-independent std (rsl-rl's GaussianDistribution)."""
 
 
-class PolicyModel(nn.Module):
+class PolicyModel(nn.Module, ABC):
     """Base actor: resolves the history/depth groups, normalises the history, owns the action distribution."""
 
     is_recurrent: bool = False
@@ -77,11 +79,11 @@ class PolicyModel(nn.Module):
         """ŝ_{t+1:t+2} [B, 2, 67] of the last forward pass (predicting models only)."""
 
     # ----------------------------------------------------------------- subclass hook
+    @abstractmethod
     def policy_outputs(
         self, history: torch.Tensor, depth: torch.Tensor | None
     ) -> tuple[torch.Tensor, torch.Tensor | None]:
         """history [B, 8, 96] raw, depth [B, C, H, W] or None -> (distribution input, ŝ [B, 2, 67] or None)."""
-        raise NotImplementedError(f"{type(self).__name__} must implement policy_outputs")
 
     # ----------------------------------------------------------------- rsl-rl interface
     def forward(
