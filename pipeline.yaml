@@ -64,18 +64,20 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
   cpu:
-    # <= 30 min on 2 cores: 384 envs, rows 0-2 of every type, a smaller discriminator and
-    # fewer epochs than the paper, no pushes/joint offsets so a CPU budget can show learning.
+    # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, fewer
+    # epochs, no observation noise, pushes or joint offsets, a wider KL trust region and smaller
+    # prediction/generator weights than the paper scale (see the train README for why).
     train:
-      iterations: 175
-      save_interval: 25
+      iterations: 160
+      save_interval: 40
       max_row: 2
       env:
         num_envs: 384
+        observations: {noise: false}
         randomization: {pushes: false, joint_offsets: false}
-      model: {init_noise_std: 0.5}
       ppo: {num_learning_epochs: 3, num_mini_batches: 3, desired_kl: 0.05}
-      amp: {hidden_dims: [256, 128]}
+      prediction: {loss_coef: 0.01}
+      amp: {hidden_dims: [256, 128], loss_coef: 0.005}
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}
       min_kept_s: 120.0
