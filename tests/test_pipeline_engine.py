@@ -185,7 +185,8 @@ def test_failure_keeps_previous_outputs_and_names_log(repo: Path) -> None:
     assert "log: artifacts/alpha/log.txt" in proc.stderr
     assert "alpha was told to fail" in (repo / "artifacts/alpha/log.txt").read_text()
     assert (repo / "artifacts/alpha/numbers.txt").read_text() == before
-    assert not list((repo / "artifacts/.tmp").glob("*")) if (repo / "artifacts/.tmp").exists() else True
+    tmp = repo / "artifacts/.tmp"
+    assert not tmp.exists() or not list(tmp.iterdir()), list(tmp.iterdir())
     pipeline(repo, "verify")
 
 
@@ -216,6 +217,7 @@ def test_kill9_mid_stage_leaves_no_mix_and_recovers(repo: Path, had_outputs: boo
     proc = _start_slow(repo, "-s", "alpha.n=6")
     _wait_for_partial(repo, proc)
     worker = subprocess.run(["pgrep", "-f", f"shared.pipeline.worker {repo}"], capture_output=True, text=True)
+    assert worker.stdout.split(), "the stage's worker process was not found"
     proc.send_signal(signal.SIGKILL)  # the engine alone; its worker must die with it
     proc.wait()
     time.sleep(0.5)
