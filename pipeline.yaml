@@ -43,6 +43,7 @@ stages:
       - artifacts/train/policy.onnx
       - artifacts/train/train_cfg.json
       - artifacts/train/train_tiles.parquet
+      - artifacts/train/evaluation.json
 
 profiles:
   smoke:
@@ -60,22 +61,25 @@ profiles:
       iterations: 2
       num_steps_per_env: 8
       save_interval: 1
-      env: {num_envs: 8}
+      # 0.2 s episodes: every env times out within the 16 steps, so episode metrics are logged.
+      env: {num_envs: 8, terminations: {episode_length_s: 0.2}}
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
+      evaluation: {steps: 10}
   cpu:
-    # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, fewer
-    # epochs, no observation noise, pushes or joint offsets, a wider KL trust region and smaller
-    # prediction/generator weights than the paper scale (see the train README for why).
+    # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
+    # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL
+    # trust region and smaller prediction/generator weights than the paper scale (see the train
+    # README for why).
     train:
-      iterations: 160
-      save_interval: 40
+      iterations: 280
+      save_interval: 70
       max_row: 2
       env:
         num_envs: 384
         observations: {noise: false}
         randomization: {pushes: false, joint_offsets: false}
-      ppo: {num_learning_epochs: 3, num_mini_batches: 3, desired_kl: 0.05}
+      ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
       prediction: {loss_coef: 0.01}
       amp: {hidden_dims: [256, 128], loss_coef: 0.005}
     motion_retarget:

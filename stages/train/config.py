@@ -12,6 +12,7 @@ from pathlib import PurePosixPath
 from typing import Any, Literal
 
 from shared.config import require, to_dict
+from shared.g1 import CONTROL_DT
 from stages.train.algorithms.joint_ppo import AmpConfig, PredictionConfig
 from stages.train.env.config import EnvConfig
 
@@ -68,6 +69,21 @@ class ModelConfig:
 
 
 @dataclass
+class EvaluationConfig:
+    """The fixed-protocol rollout (``evaluate.py``) run before training and after it."""
+
+    steps: int = 500
+    """Control steps per rollout (10 s); 0 skips the evaluation."""
+    modes: tuple[Literal["deterministic", "stochastic"], ...] = ("deterministic", "stochastic")
+    """Action modes to measure: the distribution's mean (as deployed) and samples (as in training)."""
+
+    def __post_init__(self) -> None:
+        require(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
+        require(len(self.modes) >= 1 and len(set(self.modes)) == len(self.modes), "modes",
+                f"must list each mode once, got {list(self.modes)}")
+
+
+@dataclass
 class TrainConfig:
     """The train stage."""
 
@@ -96,6 +112,7 @@ class TrainConfig:
     model: ModelConfig = field(default_factory=ModelConfig)
     prediction: PredictionConfig = field(default_factory=PredictionConfig)
     amp: AmpConfig = field(default_factory=AmpConfig)
+    evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
 
     def __post_init__(self) -> None:
         require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")
@@ -103,6 +120,9 @@ class TrainConfig:
         require(self.save_interval >= 1, "save_interval", "must be >= 1")
         require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
         require(self.max_row is None or self.max_row >= 0, "max_row", "must be >= 0")
+        max_steps = round(self.env.terminations.episode_length_s / CONTROL_DT)
+        require(self.evaluation.steps <= max_steps, "evaluation.steps",
+                f"must be <= the episode length ({max_steps} steps), got {self.evaluation.steps}")
         if self.resume_from is not None:
             p = PurePosixPath(self.resume_from)
             require(not p.is_absolute() and ".." not in p.parts and p.parts[:1] == ("artifacts",),

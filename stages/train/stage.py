@@ -7,13 +7,16 @@ rsl-rl's on-policy loop over the batched MuJoCo env, and writes
 - ``checkpoints/model_<it>.pt``: actor, critic, optimisers, discriminator (tensors only);
 - ``metrics.parquet``: one row per iteration with every loss, reward term,
   curriculum level and episode metric; ``tensorboard/``: the same as events;
-- ``curves.png``; ``policy.onnx`` with the deploy metadata; ``train_cfg.json``.
+- ``curves.png``; ``policy.onnx`` with the deploy metadata; ``train_cfg.json``;
+- ``evaluation.json``: the fixed-protocol rollout (``evaluate.py``) of the policy before and
+  after training, deterministic and stochastic, with the after/before ratios.
 """
 
 from __future__ import annotations
 
 import json
 import os
+from dataclasses import asdict
 from pathlib import Path
 
 import pyarrow as pa
@@ -28,6 +31,7 @@ from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.env import ParkourEnv
 from stages.train.env.config import EnvConfig
+from stages.train.evaluate import Evaluation, evaluate
 from stages.train.models import export_onnx
 from stages.train.runner import TrainRunner
 
@@ -106,16 +110,46 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         print(f"train: resumed from {cfg.resume_from} at iteration {resume_it}", flush=True)
     if rank == 0:
         train_cfg["logger"]["first_iteration"] = resume_it
+    before = _evaluate(env, runner, cfg, f"iteration {resume_it}") if rank == 0 else {}
     runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
-    env.close()
     if rank != 0:
+        env.close()
         return
+    after = _evaluate(env, runner, cfg, f"iteration {runner.current_learning_iteration}")
+    env.close()
+    if cfg.evaluation.steps:
+        ctx.out("evaluation.json").write_text(json.dumps(_evaluation_report(before, after, resume_it,
+                                                                            runner.current_learning_iteration), indent=1))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
     if cfg.export_onnx:
         export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg))
     _summary(metrics)
+
+
+def _evaluate(env: ParkourEnv, runner: TrainRunner, cfg: TrainConfig, when: str) -> dict[str, Evaluation]:
+    """Run the fixed-protocol evaluation in every configured mode and print it."""
+    if not cfg.evaluation.steps:
+        return {}
+    out = {}
+    for mode in cfg.evaluation.modes:
+        e = evaluate(env, runner.alg.get_policy(), cfg.evaluation.steps, stochastic=mode == "stochastic")
+        out[mode] = e
+        print(f"train: evaluation at {when} ({mode}, {e.num_envs} envs x {e.steps} steps): episode length "
+              f"{e.episode_length_steps:.1f} steps, fell {e.fall_fraction:.0%}, tracking {e.tracking_vel:.3f}", flush=True)
+    return out
+
+
+def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int) -> dict:
+    """evaluation.json: each mode before and after training, and the after/before ratios."""
+    report: dict = {"first_iteration": first, "last_iteration": last}
+    for mode, b in before.items():
+        a = after[mode]
+        report[mode] = {"before": asdict(b), "after": asdict(a),
+                        "ratio_episode_length": a.episode_length_steps / b.episode_length_steps,
+                        "ratio_tracking_vel": a.tracking_vel / b.tracking_vel if b.tracking_vel > 0 else None}
+    return report
 
 
 def _summary(metrics: pa.Table) -> None:

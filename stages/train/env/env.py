@@ -8,7 +8,8 @@ an env whose physics fails (NaN, MuJoCo error) is reset alone and counted.
 Observation groups (TensorDict, float32, batch [N]):
   policy [N, 8*96], critic [N, 99], amp [N, 8*67], height_scan [N, K], depth [N, 1, 18, 32]
   (depth only with ``depth.enabled``). ``step`` returns extras with "time_outs" [N] bool,
-  "log" (scalars for rsl-rl's logger) and "amp_terminal" [N, 67].
+  "log" (scalars for rsl-rl's logger), "amp_terminal" [N, 67] and "tracking_vel" [N] (this
+  step's velocity-tracking score). ``reset`` restarts every env.
 """
 
 from __future__ import annotations
@@ -210,6 +211,17 @@ class ParkourEnv(VecEnv):
         """The current observation groups."""
         return self._obs
 
+    def reset(self) -> TensorDict:
+        """Start a new episode in every env (same rows, fresh spawns and randomisation); the observations."""
+        all_ids = torch.arange(self.num_envs, device=self.device)
+        for v in self.reward_sums.values():
+            v.zero_()
+        self.metrics.discard()
+        with torch_threads(self.cfg.torch_threads):
+            self._reset_envs(all_ids)
+            self._obs = self._observe(self._read_state(), all_ids)
+        return self._obs
+
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply actions [N, 29] for one control step (4 physics steps); see the module docstring."""
         with torch_threads(self.cfg.torch_threads):
@@ -293,7 +305,7 @@ class ParkourEnv(VecEnv):
         self._obs = self._observe(s, ids)
         if self.recorder is not None:
             self.recorder.record(self, ids)
-        extras = {"time_outs": time_out, "log": log, "amp_terminal": amp_terminal}
+        extras = {"time_outs": time_out, "log": log, "amp_terminal": amp_terminal, "tracking_vel": track}
         return self._obs, reward, dones, extras
 
     # ------------------------------------------------------------------ internals

@@ -50,6 +50,11 @@ class EpisodeMetrics:
             buf[ids] = 0
         return values
 
+    def discard(self) -> None:
+        """Drop every episode in progress without counting it (all envs restart)."""
+        for buf in (self.near_steps, self.track_sum, self.path, self.steps):
+            buf.zero_()
+
     def summary(self, type_names: tuple[str, ...]) -> dict[str, dict[int, dict[str, float]]]:
         """type -> row -> metric -> mean over finished episodes (rows without episodes left out)."""
         out: dict[str, dict[int, dict[str, float]]] = {}

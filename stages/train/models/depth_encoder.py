@@ -21,7 +21,10 @@ class DepthEncoder(nn.Module):
         token_dim: int = 128,
         context_dim: int = 64,
         channels: tuple[int, ...] | list[int] = (16, 32, 32),
-        strides: tuple[int, ...] | list[int] = (1, 2, 2),
+        # The first conv strides 2: the image is already Gaussian-blurred (k3, sigma 1), so a
+        # full-resolution layer adds little, and it cost 5x the whole encoder's update time on
+        # CPU (658 vs 126 ms forward+backward for a 3072-sample minibatch, measured on 2 cores).
+        strides: tuple[int, ...] | list[int] = (2, 2, 1),
         kernel_size: int = 3,
         activation: str = "elu",
     ) -> None:
