@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -59,6 +60,15 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     cfg = json.loads((out / "train_cfg.json").read_text())
     assert cfg["rsl_rl"]["algorithm"]["class_name"].endswith("JointPPO")
 
+    report = json.loads((out / "evaluation.json").read_text())
+    assert report["first_iteration"] == 0 and report["last_iteration"] == 1
+    for mode, stochastic in (("deterministic", False), ("stochastic", True)):
+        before, after = report[mode]["before"], report[mode]["after"]
+        assert before["stochastic"] is stochastic and before["steps"] == 10 and before["num_envs"] == 8
+        assert 1 <= before["episode_length_steps"] <= 10 and 0 <= after["fall_fraction"] <= 1
+        assert report[mode]["ratio_episode_length"] == pytest.approx(
+            after["episode_length_steps"] / before["episode_length_steps"])
+
 
 def test_resume_continues_from_checkpoint(repo: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
@@ -79,9 +89,11 @@ def test_resume_continues_from_checkpoint(repo: Path) -> None:
     ({"model": {"actor": "lstm"}}, "train.model.actor: expected one of"),
     ({"iterations": 0}, "iterations: must be >= 1"),
     ({"ppo": {"learning_rate": -1.0}}, "learning_rate: must be > 0"),
+    ({"evaluation": {"steps": 1001}}, "evaluation.steps: must be <= the episode length (1000 steps)"),
+    ({"evaluation": {"modes": ["greedy"]}}, "train.evaluation.modes"),
 ])
 def test_bad_config_names_the_field(params: dict, message: str) -> None:
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         build(TrainConfig, params, "train")
 
 

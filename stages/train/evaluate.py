@@ -4,7 +4,8 @@ rsl-rl's ``Train/mean_episode_length`` is a biased measure early in training: it
 episodes that have *ended*, so the first iterations see only the shortest ones, and the random
 initial episode lengths add early time-outs (the first iteration of a run reads ~11 steps). Here every
 env restarts at once and its first episode is followed for ``steps`` control steps, so the policy before
-training and after it are measured the same way.
+training and after it are measured the same way. Episodes that end during the rollout go through the
+env's normal reset (so the curriculum may move those envs' rows, as it does in training).
 """
 
 from __future__ import annotations
