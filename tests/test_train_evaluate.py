@@ -79,3 +79,15 @@ def test_reset_restarts_every_env_and_drops_partial_sums() -> None:
     assert all(float(v.abs().sum()) == 0.0 for v in env.reward_sums.values())
     assert float(env.metrics.steps.sum()) == 0.0
     assert obs is env.get_observations() and obs["policy"].shape == (2, 8 * 96)
+
+
+def test_env_calls_mix_with_and_without_inference_mode() -> None:
+    """rsl-rl steps the env inside inference mode; reset/step afterwards outside it must still work."""
+    env = make_env(2)
+    with torch.inference_mode():
+        for _ in range(3):
+            env.step(torch.zeros(2, 29))
+    env.reset()  # zeroes reward sums created inside inference mode
+    obs, rew, dones, _ = env.step(torch.zeros(2, 29))
+    assert obs["policy"].shape == (2, 8 * 96) and torch.isfinite(rew).all()
+    assert (env.episode_length_buf == 1).all()

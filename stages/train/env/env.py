@@ -10,6 +10,10 @@ Observation groups (TensorDict, float32, batch [N]):
   (depth only with ``depth.enabled``). ``step`` returns extras with "time_outs" [N] bool,
   "log" (scalars for rsl-rl's logger), "amp_terminal" [N, 67] and "tracking_vel" [N] (this
   step's velocity-tracking score). ``reset`` restarts every env.
+
+``step`` and ``reset`` always run under ``torch.inference_mode`` (the env never needs autograd):
+rsl-rl steps it inside inference mode, and buffers made there could not be updated in place by a
+later call outside it. The returned tensors are inference tensors; clone one to use it in autograd.
 """
 
 from __future__ import annotations
@@ -214,17 +218,17 @@ class ParkourEnv(VecEnv):
     def reset(self) -> TensorDict:
         """Start a new episode in every env (same rows, fresh spawns and randomisation); the observations."""
         all_ids = torch.arange(self.num_envs, device=self.device)
-        for v in self.reward_sums.values():
-            v.zero_()
-        self.metrics.discard()
-        with torch_threads(self.cfg.torch_threads):
+        with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
+            for v in self.reward_sums.values():
+                v.zero_()
+            self.metrics.discard()
             self._reset_envs(all_ids)
             self._obs = self._observe(self._read_state(), all_ids)
         return self._obs
 
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
         """Apply actions [N, 29] for one control step (4 physics steps); see the module docstring."""
-        with torch_threads(self.cfg.torch_threads):
+        with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
             return self._step(actions)
 
     def _step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
