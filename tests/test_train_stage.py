@@ -18,7 +18,7 @@ import torch
 
 from shared.config import ConfigError, build
 from stages.train.config import TrainConfig
-from stages.train.stage import select_tiles
+from stages.train.stage import _evaluation_report, select_tiles
 
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
@@ -61,7 +61,7 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     assert cfg["rsl_rl"]["algorithm"]["class_name"].endswith("JointPPO")
 
     report = json.loads((out / "evaluation.json").read_text())
-    assert report["first_iteration"] == 0 and report["last_iteration"] == 1
+    assert report["first_iteration"] == 0 and report["last_iteration"] == 1 and report["steps"] == 10
     for mode, stochastic in (("deterministic", False), ("stochastic", True)):
         before, after = report[mode]["before"], report[mode]["after"]
         assert before["stochastic"] is stochastic and before["steps"] == 10 and before["num_envs"] == 8
@@ -108,3 +108,14 @@ def test_select_tiles_filters_and_renumbers(tmp_path: Path) -> None:
     assert sorted(set(t["col"].to_pylist())) == [0, 1] and max(t["row"].to_pylist()) == 1
     with pytest.raises(ValueError, match=r"train.terrain_types: unknown type\(s\) \['Gaps'\]"):
         select_tiles(src, dst, ("Gaps",), None)
+
+
+def test_evaluation_off_still_writes_the_declared_report() -> None:
+    """evaluation.json is a declared out: with steps 0 it holds the iterations and no modes."""
+    assert _evaluation_report({}, {}, 0, 9, 0) == {"first_iteration": 0, "last_iteration": 9, "steps": 0}
+
+
+def test_onnx_export_is_not_switchable() -> None:
+    """policy.onnx is a declared out, so there is no switch that would make the stage fail."""
+    with pytest.raises(ConfigError, match="export_onnx"):
+        build(TrainConfig, {"export_onnx": False}, "train")

@@ -101,8 +101,6 @@ class TrainConfig:
     """Torch intra-op threads of the learner."""
     resume_from: str | None = None
     """A checkpoint under artifacts/ (e.g. artifacts/train/checkpoints/model_300.pt) to continue from."""
-    export_onnx: bool = True
-    """Write policy.onnx (with the deploy metadata) after training."""
     terrain_types: tuple[str, ...] = ()
     """Tile types to train on (empty: all of tiles.parquet)."""
     max_row: int | None = None

@@ -117,14 +117,13 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         return
     after = _evaluate(env, runner, cfg, f"iteration {runner.current_learning_iteration}")
     env.close()
-    if cfg.evaluation.steps:
-        ctx.out("evaluation.json").write_text(json.dumps(_evaluation_report(before, after, resume_it,
-                                                                            runner.current_learning_iteration), indent=1))
+    # Written even when the evaluation is off: it is a declared out of the stage.
+    report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, cfg.evaluation.steps)
+    ctx.out("evaluation.json").write_text(json.dumps(report, indent=1))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
-    if cfg.export_onnx:
-        export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg))
+    export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg))
     _summary(metrics)
 
 
@@ -141,9 +140,10 @@ def _evaluate(env: ParkourEnv, runner: TrainRunner, cfg: TrainConfig, when: str)
     return out
 
 
-def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int) -> dict:
-    """evaluation.json: each mode before and after training, and the after/before ratios."""
-    report: dict = {"first_iteration": first, "last_iteration": last}
+def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int,
+                       steps: int) -> dict:
+    """evaluation.json: each mode before and after training, and the after/before ratios (no modes if steps is 0)."""
+    report: dict = {"first_iteration": first, "last_iteration": last, "steps": steps}
     for mode, b in before.items():
         a = after[mode]
         report[mode] = {"before": asdict(b), "after": asdict(a),
