@@ -85,8 +85,11 @@ class IkConfig:
     or implies that orientation."""
     stance_gain: float = 3.0
     """Multiplier on the ankle position and foot orientation weights of a foot in contact."""
+    swing_foot_yaw: float = 0.0
+    """Factor on the world-yaw part of a swinging foot's orientation task (its pitch and roll keep the
+    full weight): the heading of a pitched foot, derived from ankle -> toe, is ill-defined."""
     damping: float = 1e-4
-    """Levenberg damping."""
+    """Levenberg-Marquardt damping (its floor; rejected steps raise it)."""
     posture_weight: float = 0.005
     """Pull toward the default pose (resolves redundant joints, e.g. wrist roll without a hand target)."""
     max_iters: int = 8
@@ -104,6 +107,7 @@ class IkConfig:
         self.position_weights = {**DEFAULT_POSITION_WEIGHTS, **self.position_weights}
         self.orientation_weights = {**DEFAULT_ORIENTATION_WEIGHTS, **self.orientation_weights}
         require(self.stance_gain >= 1, "stance_gain", "must be >= 1")
+        require(0 <= self.swing_foot_yaw <= 1, "swing_foot_yaw", "must be in [0, 1]")
         require(self.damping > 0, "damping", "must be > 0")
         require(self.posture_weight >= 0, "posture_weight", "must be >= 0")
         require(self.max_iters >= 1, "max_iters", "must be >= 1")

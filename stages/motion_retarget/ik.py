@@ -1,17 +1,18 @@
 """Frame-by-frame inverse kinematics of the G1 on keypoint targets (Pinocchio, damped least squares).
 
-For each frame, Gauss-Newton steps with Levenberg damping minimise
+For each frame, Levenberg-Marquardt steps minimise
 
     sum_k  w_k^2 |p_k(q) - p*_k|^2  +  sum_r  w_r^2 |log(R*_r R_r(q)^T)|^2  +  w_post^2 |q_j - q_post|^2
 
 over the free-flyer configuration q [36]; each step solves
 ``(A^T A + lambda I) dq = A^T b`` with A the weighted task Jacobians (world frame) and b the
 weighted errors, then ``q <- integrate(q, dq)`` and the joints are clipped to their limits.
-A joint that was clipped stays frozen at its limit for the rest of the frame (a
-simple active set), so the other joints take over its share of the error instead
-of fighting the clip; the next frame starts with every joint free again. Each frame starts from the
-previous frame's solution advanced at its last velocity (warm start), which is why
-one to three iterations usually suffice.
+A step that raises the cost is rejected and lambda grows tenfold (an accepted one shrinks
+it), and no coordinate moves more than ``max_step`` per iteration. A joint at a limit is
+held there while the step would push it further out (an active set re-decided every
+iteration), so the other joints take over its share of the error instead of fighting the
+clip. Each frame starts from the previous frame's solution advanced at its last velocity
+(warm start), which is why one to three iterations usually suffice.
 
 Speed: one ``computeJointJacobians`` call per iteration fills ``data.oMi`` and ``data.J``;
 this module keeps numpy views onto those Pinocchio buffers (they are updated in place)
@@ -43,6 +44,8 @@ class IkSettings:
     """Iterations for the first frame (starts from the default pose)."""
     tol: float = 1e-3
     """Converged when the largest applied step component is below this (rad or m)."""
+    max_step: float = 0.25
+    """Largest change of any coordinate in one iteration (rad or m): a trust region."""
 
 
 class KeypointIK:
@@ -95,6 +98,8 @@ class KeypointIK:
         self._Rv = [self.data.oMi[j].rotation for j in ujoints]
         self._tv = [self.data.oMi[j].translation for j in ujoints]
         self._eye = np.eye(nv)
+        self._post_diag = np.zeros((nv, nv))
+        self._post_diag[6:, 6:] = np.eye(nv - 6) * settings.posture_weight ** 2
         # skew(p) = p @ basis, reshaped to [3, 3].
         self._skew_basis = np.zeros((3, 9))
         self._skew_basis[0, [5, 7]] = [-1.0, 1.0]   # p_x: S[1,2] = -px, S[2,1] = px
@@ -111,56 +116,100 @@ class KeypointIK:
         t = np.array(self._tv)
         P = (R[self._pu] @ self._local[:, :, None])[:, :, 0] + t[self._pu]
         J = self._J
-        Ja = J[3:]
+        Ja = J[3:].copy()  # J is Pinocchio's buffer, overwritten by the next evaluation
         # Point Jacobian: v(p) = v_O + w x p, i.e. J_lin - skew(p) J_ang (world-frame columns).
         S = (P @ self._skew_basis).reshape(-1, 3, 3)
         Jp = J[:3] - S @ Ja
         Rr = R[self._ru] @ self._rlocal
         return P, Rr, Jp, Ja
 
+    def _cost(self, q: np.ndarray, tp, wp, tr, wr):
+        """FK + Jacobians at q, the weighted task errors b, and the total cost (tasks + posture)."""
+        P, Rr, Jp, Ja = self._residuals(q)
+        b = ((tp - P) * wp[:, None]).reshape(-1)
+        if len(Rr):
+            er = np.array([self._pin.log3(m) for m in tr @ np.transpose(Rr, (0, 2, 1))]) * wr
+            b = np.concatenate([b, er.reshape(-1)])
+        dpost = self.q_posture[7:] - q[7:]
+        cost = float(b @ b) + self.settings.posture_weight ** 2 * float(dpost @ dpost)
+        return cost, b, Jp, Ja
+
     def solve_frame(self, q: np.ndarray, tp: np.ndarray, wp: np.ndarray, tr: np.ndarray, wr: np.ndarray,
                     iters: int) -> tuple[np.ndarray, int, bool]:
-        """Refine q [36] toward targets tp [K,3] (weights wp [K]) and tr [R,3,3] (wr [R])."""
+        """Refine q [36] toward targets tp [K,3] (weights wp [K]) and tr [R,3,3] (wr [R, 3], per world axis).
+
+        Levenberg-Marquardt: a step that raises the cost is rejected and the damping grows
+        tenfold; an accepted one shrinks it. Real mocap needs this: bare Gauss-Newton from a
+        nearly straight knee (a singular leg) takes steps of radians, and a leg folds into the
+        wrong branch (hip yaw at its limit) that warm starts then carry through the clip.
+        """
         s = self.settings
         pin = self._pin
-        log3 = pin.log3
         nv = self.model.nv
         post = s.posture_weight ** 2
-        active = np.ones(nv)
-        q = q.copy()
         pmask = self._pmask * wp[:, None, None]
-        rmask = self._rmask * wr[:, None, None]
+        rmask = self._rmask * wr[:, :, None]   # [R, 3, nv]: each world axis of the error weighed
+        q = q.copy()
+        cost, b, Jp, Ja = self._cost(q, tp, wp, tr, wr)
+        mu = s.damping
         for it in range(1, iters + 1):
-            P, Rr, Jp, Ja = self._residuals(q)
             A = (Jp * pmask).reshape(-1, nv)
-            b = ((tp - P) * wp[:, None]).reshape(-1)
-            if len(Rr):
-                er = np.array([log3(m) for m in tr @ np.transpose(Rr, (0, 2, 1))]) * wr[:, None]
+            if len(rmask):
                 A = np.concatenate([A, (Ja[None] * rmask).reshape(-1, nv)], axis=0)
-                b = np.concatenate([b, er.reshape(-1)])
-            A = A * active
-            H = A.T @ A + s.damping * self._eye
+            H0 = A.T @ A + self._post_diag
             g = A.T @ b
-            # Posture pull, except on frozen joints (they must not move at all this step).
-            pj = post * active[6:]
-            H[6:, 6:] += np.diag(pj)
-            g[6:] += pj * (self.q_posture[7:] - q[7:])
-            _, dq, info = self._dposv(H, g)
-            if info != 0:  # not positive definite (cannot happen with damping > 0); fall back
-                dq = np.linalg.lstsq(H, g, rcond=None)[0]
+            g[6:] += post * (self.q_posture[7:] - q[7:])
+            dq = self._solve_free(H0, g, mu, None)
+            # Active set: a joint at a limit is held there only while the step pushes it outward.
+            held = ((q[7:] <= self.lower) & (dq[6:] < 0)) | ((q[7:] >= self.upper) & (dq[6:] > 0))
+            if held.any():
+                free = np.ones(nv, dtype=bool)
+                for _ in range(3):
+                    free[6:] &= ~held
+                    dq = self._solve_free(H0, g, mu, free)
+                    held = free[6:] & (((q[7:] <= self.lower) & (dq[6:] < 0)) | ((q[7:] >= self.upper) & (dq[6:] > 0)))
+                    if not held.any():
+                        break
+            # Trust region: no coordinate moves more than max_step in one iteration.
+            big = float(np.abs(dq).max())
+            if big > s.max_step:
+                dq *= s.max_step / big
             q_new = pin.integrate(self.model, q, dq)
-            clipped = np.clip(q_new[7:], self.lower, self.upper)
-            active[6:] *= (clipped == q_new[7:])  # once clipped, frozen for the rest of this frame
-            q_new[7:] = clipped
+            q_new[7:] = np.clip(q_new[7:], self.lower, self.upper)
             step = max(float(np.abs(dq[:6]).max()), float(np.abs(q_new[7:] - q[7:]).max()))
-            q = q_new
-            if step < s.tol:
-                return q, it, True
+            if step < s.tol:  # converged; a step this small cannot raise the cost materially
+                return q_new, it, True
+            c_new, b_new, Jp_new, Ja_new = self._cost(q_new, tp, wp, tr, wr)
+            if c_new <= cost:
+                q, cost, b, Jp, Ja = q_new, c_new, b_new, Jp_new, Ja_new
+                mu = max(s.damping, mu * 0.3)
+            else:
+                mu *= 10.0
         return q, iters, False
+
+    def _solve_free(self, H0: np.ndarray, g: np.ndarray, mu: float, free: np.ndarray | None) -> np.ndarray:
+        """Damped Newton step on the free dofs only (held dofs get zero; None: all free)."""
+        H = H0 + mu * self._eye
+        gf = g
+        if free is not None:
+            H = H[np.ix_(free, free)]
+            gf = g[free]
+        _, x, info = self._dposv(H, gf)
+        if info != 0:  # not positive definite (cannot happen with damping > 0); fall back
+            x = np.linalg.lstsq(H, gf, rcond=None)[0]
+        if free is None:
+            return x
+        dq = np.zeros_like(g)
+        dq[free] = x
+        return dq
 
     def solve(self, tp: np.ndarray, wp: np.ndarray, tr: np.ndarray, wr: np.ndarray, q_init: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Whole clip: tp [T,K,3], wp [T,K], tr [T,R,3,3], wr [T,R] -> q [T,36], iterations [T], converged [T]."""
+        """Whole clip: tp [T,K,3], wp [T,K], tr [T,R,3,3], wr [T,R] or [T,R,3] -> q [T,36], iterations [T],
+        converged [T]. Orientation weights per world axis (x, y, z) let a task leave the yaw free."""
+        wr = np.asarray(wr, dtype=np.float64)
+        if wr.ndim == 2:
+            wr = np.repeat(wr[:, :, None], 3, axis=2)
         T = tp.shape[0]
         Q = np.zeros((T, self.model.nq))
         iters = np.zeros(T, dtype=np.int32)

@@ -163,12 +163,16 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     rot_keys = [k for k in rot_targets if w_rot[ORIENTATION_GROUP[k]] > 0]
 
     wp = np.tile([w_pos[position_group(k)] for k in pos_keys], (T, 1))
-    wr = np.tile([w_rot[ORIENTATION_GROUP[k]] for k in rot_keys], (T, 1))
+    wr = np.tile([w_rot[ORIENTATION_GROUP[k]] for k in rot_keys], (T, 3, 1)).transpose(0, 2, 1)  # [T, R, 3]
     for i, s in enumerate(SIDES):  # stance feet weigh more: they must stay pinned
         if f"{s}_ankle" in pos_keys:
             wp[contacts[:, i], pos_keys.index(f"{s}_ankle")] *= cfg.ik.stance_gain
         if f"{s}_ankle" in rot_keys:
-            wr[contacts[:, i], rot_keys.index(f"{s}_ankle")] *= cfg.ik.stance_gain
+            r = rot_keys.index(f"{s}_ankle")
+            wr[contacts[:, i], r] *= cfg.ik.stance_gain
+            # A swinging foot's heading comes from ankle -> toe, which is ill-defined once the
+            # foot pitches toward vertical; holding it twists the whole leg through hip yaw.
+            wr[~contacts[:, i], r, 2] *= cfg.ik.swing_foot_yaw
 
     ik_cfg = cfg.ik
     solver = KeypointIK(pos_keys, rot_keys, JOINT_LOWER, JOINT_UPPER, default_q(),
