@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shared.config import build  # noqa: E402
-from stages.train.env import EnvConfig, ParkourEnv  # noqa: E402
+from shared.sim import EnvConfig, ParkourEnv  # noqa: E402
 
 
 def rate(fn, n_envs: int, steps: int) -> tuple[float, float]:

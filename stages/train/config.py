@@ -13,8 +13,8 @@ from typing import Any, Literal
 
 from shared.config import require, to_dict
 from shared.g1 import CONTROL_DT
+from shared.sim.config import EnvConfig
 from stages.train.algorithms.joint_ppo import AmpConfig, PredictionConfig
-from stages.train.env.config import EnvConfig
 
 ACTORS: dict[str, str] = {
     "parkourformer": "stages.train.models.parkourformer:ParkourFormerActor",

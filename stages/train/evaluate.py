@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import torch
 
-from stages.train.env import ParkourEnv
+from shared.sim import ParkourEnv
 
 
 @dataclass

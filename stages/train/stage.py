@@ -27,10 +27,10 @@ import torch
 from shared import g1, policy_obs
 from shared.config import build, to_dict
 from shared.pipeline.context import StageContext
+from shared.sim import ParkourEnv
+from shared.sim.config import EnvConfig
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
-from stages.train.env import ParkourEnv
-from stages.train.env.config import EnvConfig
 from stages.train.evaluate import Evaluation, evaluate
 from stages.train.models import export_onnx
 from stages.train.runner import TrainRunner

@@ -14,11 +14,11 @@ import math
 import numpy as np
 import torch
 
-from stages.train.env.config import DepthConfig
-from stages.train.env.depth_image import process_depth
-from stages.train.env.heightmap import HeightMap
-from stages.train.env.numba_threads import numba_threads
-from stages.train.env.raycast import cast_depth, terrain_blocks
+from shared.sim.config import DepthConfig
+from shared.sim.depth_image import process_depth
+from shared.sim.heightmap import HeightMap
+from shared.sim.numba_threads import numba_threads
+from shared.sim.raycast import cast_depth, terrain_blocks
 
 
 def camera_rays(cfg: DepthConfig, device: torch.device | str = "cpu") -> torch.Tensor:
@@ -77,7 +77,7 @@ class DepthCamera:
 
     def reset(self, ids: torch.Tensor) -> None:
         """Draw the per-episode latency and pose jitter of envs ``ids``."""
-        from stages.train.env.rotations import matrix_from_euler_xyz
+        from shared.sim.rotations import matrix_from_euler_xyz
 
         nz, g, n = self.cfg.noise, self.generator, len(ids)
         if n == 0:

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from stages.train.env import numba_threads  # noqa: F401  (threading layer, before any kernel runs)
+from shared.sim import numba_threads  # noqa: F401  (threading layer, before any kernel runs)
 
 BLOCK = 8
 """Cells per side of the coarse blocks (0.4 m at terrain_gen's 5 cm grid)."""

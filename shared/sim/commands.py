@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import torch
 
-from stages.train.env.config import CommandConfig
-from stages.train.env.rotations import wrap_to_pi
+from shared.sim.config import CommandConfig
+from shared.sim.rotations import wrap_to_pi
 
 
 def goal_command(base_xy: torch.Tensor, base_yaw: torch.Tensor, goal_xy: torch.Tensor, speed_limit: torch.Tensor,

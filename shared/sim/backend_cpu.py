@@ -9,7 +9,7 @@ import numpy as np
 import torch
 from mujoco.batch import Batch, SimulationError
 
-from stages.train.env.backend import DERIVED_FIELDS, MODEL_FIELDS, STATE_FIELDS, PhysicsBackend
+from shared.sim.backend import DERIVED_FIELDS, MODEL_FIELDS, STATE_FIELDS, PhysicsBackend
 
 _MODEL_CONST_FIELDS = ("body_mass", "body_ipos")  # read by mj_setConst
 

@@ -31,7 +31,7 @@ from mcap_protobuf.writer import Writer
 from shared.g1 import JOINT_NAMES
 
 if TYPE_CHECKING:
-    from stages.train.env.env import ParkourEnv
+    from shared.sim.env import ParkourEnv
 
 
 def _stamp(ns: int) -> Timestamp:

@@ -16,7 +16,7 @@ import math
 import numba
 import numpy as np
 
-from stages.train.env import numba_threads  # noqa: F401  (threading layer, before any kernel runs)
+from shared.sim import numba_threads  # noqa: F401  (threading layer, before any kernel runs)
 
 BLUR_SIGMA = 1.0
 """Sigma (px) of the 3x3 Gaussian blur."""

@@ -1,4 +1,4 @@
-"""Tests of the batched G1 parkour env (stages/train/env)."""
+"""Tests of the batched G1 parkour env (shared/sim)."""
 
 from __future__ import annotations
 
@@ -16,10 +16,10 @@ from shared import policy_obs as pobs
 from shared.config import ConfigError, build
 from shared.g1 import DEFAULT_JOINT_POS, JOINT_INDEX
 from shared.heightfield import Heightfield
-from stages.train.env import EnvConfig, ParkourEnv, curriculum, rewards
-from stages.train.env.config import RewardConfig
-from stages.train.env.state import MdpState
-from stages.train.env.tiles import load_tiles
+from shared.sim import EnvConfig, ParkourEnv, curriculum, rewards
+from shared.sim.config import RewardConfig
+from shared.sim.state import MdpState
+from shared.sim.tiles import load_tiles
 
 torch.set_num_threads(1)
 
@@ -61,8 +61,8 @@ def test_vecenv_interface_and_obs_dims(env4: ParkourEnv) -> None:
     assert torch.allclose(extras["amp_terminal"][alive], obs["amp"][alive, -67:])
     assert 0.0 <= float(obs["depth"].min()) and float(obs["depth"].max()) <= 1.0
     # the kernels were compiled at construction for the argument types the steps pass (no JIT in a step)
-    from stages.train.env.depth_image import process_depth
-    from stages.train.env.raycast import cast_depth
+    from shared.sim.depth_image import process_depth
+    from shared.sim.raycast import cast_depth
 
     assert len(cast_depth.signatures) == 1 and len(process_depth.signatures) == 1
 
@@ -317,9 +317,9 @@ def test_depth_kernel_matches_mj_ray_on_bumpy_terrain() -> None:
     from mujoco.batch import Batch
 
     from shared.g1 import build_mujoco_model
-    from stages.train.env.config import DepthConfig
-    from stages.train.env.depth import camera_rays
-    from stages.train.env.raycast import cast_depth, terrain_blocks
+    from shared.sim.config import DepthConfig
+    from shared.sim.depth import camera_rays
+    from shared.sim.raycast import cast_depth, terrain_blocks
 
     rng = np.random.default_rng(3)
     res, n = 0.05, 97
@@ -355,7 +355,7 @@ def test_depth_kernel_matches_mj_ray_on_bumpy_terrain() -> None:
 def test_depth_image_processing() -> None:
     import torch.nn.functional as F
 
-    from stages.train.env.depth_image import BLUR_TAPS, process_depth
+    from shared.sim.depth_image import BLUR_TAPS, process_depth
 
     rng = np.random.default_rng(0)
     near, far = 0.1, 2.5
@@ -431,7 +431,7 @@ def test_mcap_recording_decodes(tmp_path) -> None:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory
 
-    from stages.train.env.recording import EpisodeRecorder
+    from shared.sim.recording import EpisodeRecorder
 
     env = make_env(2)
     env.recorder = EpisodeRecorder(tmp_path / "rec.mcap", [1])
@@ -453,12 +453,12 @@ def test_mcap_recording_decodes(tmp_path) -> None:
 
 
 def test_warp_backend_parity() -> None:
-    from stages.train.env import backend_warp
+    from shared.sim import backend_warp
 
     if not backend_warp.available():
         pytest.skip("mujoco_warp is not installed (the [gpu] extra)")
     from shared.g1 import build_mujoco_model
-    from stages.train.env.backend_cpu import CpuBackend
+    from shared.sim.backend_cpu import CpuBackend
 
     model = build_mujoco_model()
     cpu, gpu = CpuBackend(model, 2), backend_warp.WarpBackend(model, 2, device="cuda" if torch.cuda.is_available() else "cpu")

@@ -77,11 +77,11 @@ def make_backend(kind: str, model: mujoco.MjModel, num_envs: int, *, nthread: in
                  device: str | torch.device = "cpu") -> PhysicsBackend:
     """Backend ``kind`` ("cpu" or "warp") for ``num_envs`` copies of ``model``."""
     if kind == "cpu":
-        from stages.train.env.backend_cpu import CpuBackend
+        from shared.sim.backend_cpu import CpuBackend
 
         return CpuBackend(model, num_envs, nthread=nthread)
     if kind == "warp":
-        from stages.train.env.backend_warp import WarpBackend
+        from shared.sim.backend_warp import WarpBackend
 
         return WarpBackend(model, num_envs, device=device)
     raise ValueError(f"backend: expected 'cpu' or 'warp', got {kind!r}")

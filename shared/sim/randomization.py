@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import torch
 
-from stages.train.env.config import RandomizationConfig
+from shared.sim.config import RandomizationConfig
 
 
 def _uniform(lo: float, hi: float, shape, generator: torch.Generator, device) -> torch.Tensor:

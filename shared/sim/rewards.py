@@ -10,8 +10,8 @@ from collections.abc import Callable
 
 import torch
 
-from stages.train.env.config import RewardConfig
-from stages.train.env.state import MdpState
+from shared.sim.config import RewardConfig
+from shared.sim.state import MdpState
 
 
 def track_lin_vel(cmd_xy: torch.Tensor, vel_xy: torch.Tensor, std: float) -> torch.Tensor:

@@ -43,16 +43,16 @@ from shared.g1 import (
     build_mujoco_spec,
 )
 from shared.heightfield import Heightfield
-from stages.train.env import commands, curriculum, observations, randomization, rewards, terminations
-from stages.train.env.backend import add_contact_force_sensor, make_backend
-from stages.train.env.config import EnvConfig
-from stages.train.env.depth import DepthCamera
-from stages.train.env.heightmap import HeightMap, scan_pattern
-from stages.train.env.metrics import METRICS, EpisodeMetrics
-from stages.train.env.reference_init import ReferenceStates
-from stages.train.env.rotations import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inverse, yaw_of
-from stages.train.env.state import MdpState
-from stages.train.env.tiles import TileTable, flat_grid, load_tiles
+from shared.sim import commands, curriculum, observations, randomization, rewards, terminations
+from shared.sim.backend import add_contact_force_sensor, make_backend
+from shared.sim.config import EnvConfig
+from shared.sim.depth import DepthCamera
+from shared.sim.heightmap import HeightMap, scan_pattern
+from shared.sim.metrics import METRICS, EpisodeMetrics
+from shared.sim.reference_init import ReferenceStates
+from shared.sim.rotations import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inverse, yaw_of
+from shared.sim.state import MdpState
+from shared.sim.tiles import TileTable, flat_grid, load_tiles
 
 
 @contextlib.contextmanager

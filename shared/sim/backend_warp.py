@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import torch
 
-from stages.train.env.backend import DERIVED_FIELDS, MODEL_FIELDS, STATE_FIELDS, PhysicsBackend
+from shared.sim.backend import DERIVED_FIELDS, MODEL_FIELDS, STATE_FIELDS, PhysicsBackend
 
 try:  # optional dependency: a clear error when missing, and importability checks in tests
     import mujoco_warp as mjw

@@ -7,9 +7,9 @@ import torch
 
 from shared import amp_state as amp
 from shared import policy_obs as pobs
-from stages.train.env.heightmap import HeightMap
-from stages.train.env.rotations import yaw_of
-from stages.train.env.state import MdpState
+from shared.sim.heightmap import HeightMap
+from shared.sim.rotations import yaw_of
+from shared.sim.state import MdpState
 
 
 def policy_parts(s: MdpState) -> dict[str, torch.Tensor]:
