@@ -32,8 +32,8 @@ from shared import amp_state  # noqa: E402
 from stages.train.algorithms import JointPPO, load_reference_motions  # noqa: E402
 
 ACTORS = {
-    "parkourformer": "stages.train.models.parkourformer:ParkourFormerActor",
-    "mlp": "stages.train.models.baselines:MLPActor",
+    "parkourformer": "shared.models.parkourformer:ParkourFormerActor",
+    "mlp": "shared.models.baselines:MLPActor",
 }
 
 

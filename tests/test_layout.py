@@ -36,5 +36,5 @@ def test_no_stage_imports_another_stage_and_shared_imports_no_stage():
 
 def test_the_layout_check_sees_a_cross_stage_import(tmp_path):
     f = tmp_path / "x.py"
-    f.write_text("def f():\n    from stages.train.models import ParkourFormer\n")
-    assert "stages.train.models" in _imports(f)
+    f.write_text("def f():\n    from shared.models import ParkourFormer\n")
+    assert "shared.models" in _imports(f)

@@ -15,6 +15,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from shared import amp_state
+from shared.models import ParkourFormerActor
 from stages.train.algorithms import (
     AmpDiscriminator,
     AmpRolloutStorage,
@@ -24,7 +25,6 @@ from stages.train.algorithms import (
     prediction_targets,
     style_reward,
 )
-from stages.train.models import ParkourFormerActor
 
 torch.set_num_threads(1)
 
@@ -267,10 +267,10 @@ def rollout(alg: JointPPO, seed: int = 0) -> None:
 
 
 @pytest.mark.parametrize("class_name", [
-    "stages.train.models.parkourformer:ParkourFormerActor",
-    "stages.train.models.baselines:MLPActor",
-    "stages.train.models.baselines:MoEActor",
-    "stages.train.models.baselines:TransformerActor",
+    "shared.models.parkourformer:ParkourFormerActor",
+    "shared.models.baselines:MLPActor",
+    "shared.models.baselines:MoEActor",
+    "shared.models.baselines:TransformerActor",
 ])
 def test_model_swap_by_config(class_name, motion_file):
     torch.manual_seed(0)
@@ -283,8 +283,8 @@ def test_model_swap_by_config(class_name, motion_file):
 
 
 @pytest.mark.parametrize("class_name", [
-    "stages.train.models.parkourformer:ParkourFormerActor",
-    "stages.train.models.baselines:MLPActor",
+    "shared.models.parkourformer:ParkourFormerActor",
+    "shared.models.baselines:MLPActor",
 ])
 def test_full_update_on_synthetic_rollout(class_name, motion_file):
     torch.manual_seed(0)
@@ -316,7 +316,7 @@ def test_full_update_on_synthetic_rollout(class_name, motion_file):
 
 def test_style_reward_is_added_before_returns(motion_file):
     torch.manual_seed(0)
-    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file,
+    cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,
                      amp_cfg={"style_reward_weight": 0.5, "step_dt": 0.1})
     alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
     g = torch.Generator().manual_seed(3)
@@ -342,7 +342,7 @@ def test_style_reward_is_added_before_returns(motion_file):
 def test_discriminator_gradient_to_prediction_head_is_a_switch(grad_to_prediction, motion_file):
     # With no L_pred and an action head blind to ŝ, only the generator term can move the prediction head.
     torch.manual_seed(0)
-    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file,
+    cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,
                      actor_kwargs={"future_to_action": False},
                      amp_cfg={"grad_to_prediction": grad_to_prediction, "loss_coef": 1.0},
                      prediction_cfg={"loss_coef": 0.0})
@@ -359,7 +359,7 @@ def test_discriminator_gradient_to_prediction_head_is_a_switch(grad_to_predictio
 
 def test_checkpoint_roundtrip_with_weights_only(motion_file, tmp_path):
     torch.manual_seed(0)
-    cfg = runner_cfg("stages.train.models.parkourformer:ParkourFormerActor", motion_file)
+    cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file)
     alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
     rollout(alg)
     alg.update()
@@ -369,7 +369,7 @@ def test_checkpoint_roundtrip_with_weights_only(motion_file, tmp_path):
 
     torch.manual_seed(1)
     fresh = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
-        "stages.train.models.parkourformer:ParkourFormerActor", motion_file), "cpu")
+        "shared.models.parkourformer:ParkourFormerActor", motion_file), "cpu")
     assert fresh.load(loaded, None, strict=True)
     for a, b in ((alg.actor, fresh.actor), (alg.critic, fresh.critic), (alg.discriminator, fresh.discriminator)):
         for (name, x), (_, y) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
@@ -382,7 +382,7 @@ def test_checkpoint_roundtrip_with_weights_only(motion_file, tmp_path):
 
 def test_env_contract_errors(motion_file):
     alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
-        "stages.train.models.baselines:MLPActor", motion_file), "cpu")
+        "shared.models.baselines:MLPActor", motion_file), "cpu")
     obs = make_obs(1)
     with torch.inference_mode():
         alg.act(obs)
@@ -393,7 +393,7 @@ def test_env_contract_errors(motion_file):
                                  {"amp_terminal": torch.zeros(NUM_ENVS, 66)})
     with pytest.raises(Exception, match="algorithm.amp_cfg.grad_penalty_coef"):
         JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
-            "stages.train.models.baselines:MLPActor", motion_file, amp_cfg={"grad_penalty_coef": -1.0}), "cpu")
+            "shared.models.baselines:MLPActor", motion_file, amp_cfg={"grad_penalty_coef": -1.0}), "cpu")
 
 
 # ------------------------------------------------------------------ multi-GPU reduction (gloo on CPU)

@@ -1,4 +1,4 @@
-"""ParkourFormer actor, the Table 1 baselines and their ONNX export (stages/train/models)."""
+"""ParkourFormer actor, the Table 1 baselines and their ONNX export (shared/models)."""
 
 from __future__ import annotations
 
@@ -12,8 +12,8 @@ import torch
 from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
-from stages.train.models import MLPActor, MoEActor, ParkourFormerActor, TransformerActor, export_onnx
-from stages.train.models.attention import ConditionalSwiGLU
+from shared.models import MLPActor, MoEActor, ParkourFormerActor, TransformerActor, export_onnx
+from shared.models.attention import ConditionalSwiGLU
 
 torch.set_num_threads(1)
 
@@ -157,10 +157,10 @@ def test_history_normalization_is_per_frame():
 
 
 @pytest.mark.parametrize("class_name", [
-    "stages.train.models.parkourformer:ParkourFormerActor",
-    "stages.train.models.baselines:MLPActor",
-    "stages.train.models.baselines:MoEActor",
-    "stages.train.models.baselines:TransformerActor",
+    "shared.models.parkourformer:ParkourFormerActor",
+    "shared.models.baselines:MLPActor",
+    "shared.models.baselines:MoEActor",
+    "shared.models.baselines:TransformerActor",
 ])
 def test_model_resolves_from_config_string(class_name):
     # The exact call rsl-rl's construct_algorithm makes: resolve_class(cfg) then Class(obs, groups, set, dim, **cfg).

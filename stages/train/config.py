@@ -17,10 +17,10 @@ from shared.sim.config import EnvConfig
 from stages.train.algorithms.joint_ppo import AmpConfig, PredictionConfig
 
 ACTORS: dict[str, str] = {
-    "parkourformer": "stages.train.models.parkourformer:ParkourFormerActor",
-    "mlp": "stages.train.models.baselines:MLPActor",
-    "moe": "stages.train.models.baselines:MoEActor",
-    "transformer": "stages.train.models.baselines:TransformerActor",
+    "parkourformer": "shared.models.parkourformer:ParkourFormerActor",
+    "mlp": "shared.models.baselines:MLPActor",
+    "moe": "shared.models.baselines:MoEActor",
+    "transformer": "shared.models.baselines:TransformerActor",
 }
 """Actor name (paper Table 1) -> rsl-rl class path."""
 

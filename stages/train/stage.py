@@ -26,13 +26,13 @@ import torch
 
 from shared import g1, policy_obs
 from shared.config import build, to_dict
+from shared.models import export_onnx
 from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import Evaluation, evaluate
-from stages.train.models import export_onnx
 from stages.train.runner import TrainRunner
 
 TERRAIN = "artifacts/terrain_gen/terrain.npz"

@@ -1,4 +1,4 @@
-"""Actors selectable by rsl-rl config (``class_name: "stages.train.models.<module>:<Class>"``).
+"""Actors selectable by rsl-rl config (``class_name: "shared.models.<module>:<Class>"``).
 
 - ``parkourformer:ParkourFormerActor``: the paper's actor (and its Table 3 ablations by switches).
 - ``baselines:MLPActor``, ``baselines:MoEActor``, ``baselines:TransformerActor``: Table 1 baselines.
@@ -6,10 +6,10 @@
 The critic is rsl-rl's own ``rsl_rl.models:MLPModel`` on the privileged "critic" set.
 """
 
-from stages.train.models.baselines import MLPActor, MoEActor, TransformerActor
-from stages.train.models.onnx_export import OnnxPolicy, export_onnx
-from stages.train.models.parkourformer import ParkourFormerActor
-from stages.train.models.policy_model import PolicyModel
+from shared.models.baselines import MLPActor, MoEActor, TransformerActor
+from shared.models.onnx_export import OnnxPolicy, export_onnx
+from shared.models.parkourformer import ParkourFormerActor
+from shared.models.policy_model import PolicyModel
 
 __all__ = [
     "MLPActor",

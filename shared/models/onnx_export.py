@@ -23,7 +23,7 @@ import onnx
 import torch
 import torch.nn as nn
 
-from stages.train.models.policy_model import PolicyModel
+from shared.models.policy_model import PolicyModel
 
 
 class OnnxPolicy(nn.Module):

@@ -162,7 +162,7 @@ class PolicyModel(nn.Module, ABC):
 
     def as_onnx(self, verbose: bool = False) -> nn.Module:
         """Export wrapper: inputs (history [B, 8, 96], depth), outputs (actions, predicted_states)."""
-        from stages.train.models.onnx_export import OnnxPolicy
+        from shared.models.onnx_export import OnnxPolicy
 
         return OnnxPolicy(self, verbose)
 

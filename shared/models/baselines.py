@@ -17,9 +17,9 @@ from rsl_rl.modules import MLP
 from tensordict import TensorDict
 
 from shared import policy_obs
-from stages.train.models.attention import HistoryMemory, SelfAttentionLayer
-from stages.train.models.depth_encoder import DepthEncoder
-from stages.train.models.policy_model import PolicyModel
+from shared.models.attention import HistoryMemory, SelfAttentionLayer
+from shared.models.depth_encoder import DepthEncoder
+from shared.models.policy_model import PolicyModel
 
 
 class MLPActor(PolicyModel):
