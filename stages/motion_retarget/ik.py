@@ -44,6 +44,10 @@ class IkSettings:
     """Iterations for the first frame (starts from the default pose)."""
     tol: float = 1e-3
     """Converged when the largest applied step component is below this (rad or m)."""
+    cost_rtol: float = 1e-4
+    """Also converged when an accepted step lowers the cost by less than this fraction ..."""
+    cost_atol: float = 1e-6
+    """... or by less than this (weighted m^2: well under a millimetre of any keypoint)."""
     max_step: float = 0.25
     """Largest change of any coordinate in one iteration (rad or m): a trust region."""
 
@@ -181,8 +185,13 @@ class KeypointIK:
                 return q_new, it, True
             c_new, b_new, Jp_new, Ja_new = self._cost(q_new, tp, wp, tr, wr)
             if c_new <= cost:
+                # Also converged when the cost stalls: a step along a near-null direction (wrist
+                # roll under a hand point on its axis) keeps moving without improving anything.
+                stalled = cost - c_new <= max(s.cost_rtol * cost, s.cost_atol)
                 q, cost, b, Jp, Ja = q_new, c_new, b_new, Jp_new, Ja_new
                 mu = max(s.damping, mu * 0.3)
+                if stalled:
+                    return q, it, True
             else:
                 mu *= 10.0
         return q, iters, False

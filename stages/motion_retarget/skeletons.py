@@ -106,20 +106,66 @@ def load_profile(spec: str | Path) -> SkeletonProfile:
     return SkeletonProfile(name=str(data.get("name", path.stem)), keypoints=out, units=units, up=up, path=path)
 
 
+CHAIN_CHILD: dict[str, str] = {
+    f"{s}_{a}": f"{s}_{b}" for s in ("left", "right")
+    for a, b in (("hip", "knee"), ("knee", "ankle"), ("ankle", "toe"), ("shoulder", "elbow"),
+                 ("elbow", "wrist"), ("wrist", "hand"))}
+"""Limb keypoint -> the next keypoint down its chain: the hierarchy decides between candidate joints."""
+
+
+def _depth_above(bvh: BvhClip, ancestor: int, joint: int) -> int | None:
+    """Hops from ``joint`` up to ``ancestor`` (None if it is not an ancestor)."""
+    hops, i = 0, joint
+    while i >= 0:
+        if i == ancestor:
+            return hops
+        i, hops = bvh.parents[i], hops + 1
+    return None
+
+
 def resolve_joints(profile: SkeletonProfile, bvh: BvhClip) -> dict[str, int]:
-    """Keypoint -> BVH joint index; raises ``SkeletonError`` listing every required joint the file lacks."""
+    """Keypoint -> BVH joint index; raises ``SkeletonError`` listing every required joint the file lacks.
+
+    Leaf keypoints (toes, hands, pelvis, torso, head) take the first candidate present. A limb
+    keypoint takes, among its present candidates, the *nearest ancestor* of the joint chosen for
+    the next keypoint down the chain. That resolves names that mean different joints in
+    different releases from the hierarchy, not from list order: in the CMU 3dsMax-friendly BVHs
+    ``LeftShoulder`` is the shoulder (its child is ``LeftElbow``), while in the MotionBuilder-friendly
+    ones it is the clavicle above ``LeftArm``, and ``LeftArm`` is the nearer ancestor of the elbow.
+    """
     found: dict[str, int] = {}
     missing: list[str] = []
-    for k, cands in profile.keypoints.items():
-        idx = next((bvh.names.index(c) for c in cands if c in bvh.names), None)
-        if idx is not None:
-            found[k] = idx
+    order = sorted(profile.keypoints, key=lambda k: -_chain_rank(k))  # children before parents
+    for k in order:
+        cands = profile.keypoints[k]
+        present = [bvh.names.index(c) for c in cands if c in bvh.names]
+        child = CHAIN_CHILD.get(k)
+        if present and child in found:
+            hops = [(_depth_above(bvh, j, found[child]), n) for n, j in enumerate(present)]
+            above = [(h, n) for h, n in hops if h]
+            if not above:
+                raise SkeletonError(
+                    f"{bvh.path}: skeleton profile {profile.name!r}: {k}: none of the joints "
+                    f"{', '.join(bvh.names[j] for j in present)} is above {bvh.names[found[child]]} "
+                    f"({child}) in the hierarchy")
+            found[k] = present[min(above)[1]]
+        elif present:
+            found[k] = present[0]
         elif k not in OPTIONAL_KEYPOINTS:
             missing.append(f"{k} ({' | '.join(cands)})")
     if missing:
         raise SkeletonError(f"{bvh.path}: skeleton profile {profile.name!r} names joints missing from the file: "
                             f"{'; '.join(missing)}. The file has: {', '.join(bvh.names)}")
-    return found
+    return {k: found[k] for k in profile.keypoints if k in found}
+
+
+def _chain_rank(k: str) -> int:
+    """How far down its limb chain a keypoint sits (hip 0 ... toe 3, shoulder 0 ... hand 3)."""
+    n = 0
+    while k in CHAIN_CHILD.values():
+        k = next(p for p, c in CHAIN_CHILD.items() if c == k)
+        n += 1
+    return n
 
 
 def infer_units(bvh: BvhClip, joints: dict[str, int], path: Path) -> str:

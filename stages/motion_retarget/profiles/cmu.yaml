@@ -1,7 +1,10 @@
-# Skeleton profile for the CMU Graphics Lab Motion Capture BVH naming (the cgspeed
-# conversions and their variants). The cgspeed release stores lengths in the ASF unit
-# (0.0254/0.45 m), which "auto" recognises; other releases are in cm or m.
-# keypoints: G1 keypoint -> BVH joint name, or a list of candidate names (the first present wins).
+# Skeleton profile for the CMU Graphics Lab Motion Capture BVH namings: the cgspeed
+# MotionBuilder-friendly release (LeftArm/LeftForeArm/LeftHand, clavicle LeftShoulder) and the
+# 3dsMax-friendly one (LeftShoulder/LeftElbow/LeftWrist, clavicle LeftCollar). The cgspeed
+# releases store lengths in the ASF unit (0.0254/0.45 m), which "auto" recognises; others use cm or m.
+# keypoints: G1 keypoint -> BVH joint name, or a list of candidate names. Limb keypoints take the
+# candidate nearest above the next keypoint's joint in the hierarchy (so LeftShoulder is the shoulder
+# only where it is the elbow's parent); other keypoints take the first candidate present.
 name: cmu
 units: auto          # auto | m | cm | mm | inch | cmu_asf
 up: auto             # auto | y | z
@@ -15,13 +18,13 @@ keypoints:
   right_knee: [RightLeg, RightKnee]
   right_ankle: [RightFoot, RightAnkle]
   right_toe: [RightToeBase, RightToe]
-  torso: [Spine1, Chest, Spine]
+  torso: [Spine1, Chest2, Chest, Spine]
   head: Head
-  left_shoulder: [LeftArm, LeftUpperArm]
+  left_shoulder: [LeftArm, LeftUpperArm, LeftShoulder]
   left_elbow: [LeftForeArm, LeftElbow]
   left_wrist: [LeftHand, LeftWrist]
-  left_hand: [LeftFingerBase, LeftHandIndex1, LeftHand_End]     # optional
-  right_shoulder: [RightArm, RightUpperArm]
+  left_hand: [LeftFingerBase, LeftHandIndex1, LFingers, LeftHand_End]     # optional
+  right_shoulder: [RightArm, RightUpperArm, RightShoulder]
   right_elbow: [RightForeArm, RightElbow]
   right_wrist: [RightHand, RightWrist]
-  right_hand: [RightFingerBase, RightHandIndex1, RightHand_End]  # optional
+  right_hand: [RightFingerBase, RightHandIndex1, RFingers, RightHand_End]  # optional
