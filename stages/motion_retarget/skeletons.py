@@ -154,6 +154,7 @@ def resolve_joints(profile: SkeletonProfile, bvh: BvhClip) -> dict[str, int]:
         elif k not in OPTIONAL_KEYPOINTS:
             missing.append(f"{k} ({' | '.join(cands)})")
     if missing:
+        missing.sort(key=lambda m: list(profile.keypoints).index(m.split(" ")[0]))  # profile order
         raise SkeletonError(f"{bvh.path}: skeleton profile {profile.name!r} names joints missing from the file: "
                             f"{'; '.join(missing)}. The file has: {', '.join(bvh.names)}")
     return {k: found[k] for k in profile.keypoints if k in found}
