@@ -79,3 +79,43 @@ def yaw_pitch_matrix(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
     return np.stack([np.stack([cy * cp, -sy, cy * sp], -1),
                      np.stack([sy * cp, cy, sy * sp], -1),
                      np.stack([-sp, z, cp], -1)], axis=-2)
+
+
+def _normalize(v: np.ndarray) -> np.ndarray:
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-12)
+
+
+def shank_frames(hip: np.ndarray, knee: np.ndarray, ankle: np.ndarray, heading_y: np.ndarray) -> np.ndarray:
+    """[T, 3, 3] shank frames: z up the shank (ankle -> knee), y along the knee axis (left).
+
+    The knee axis comes from the leg triangle; as the knee straightens it is ill-defined, so it
+    blends into ``heading_y`` [T, 3] (the foot's own lateral axis) below ~12 deg of flexion.
+    """
+    a, b = hip - knee, ankle - knee
+    cross = np.cross(b, a)                                   # left for a knee bending forward
+    sin_k = np.linalg.norm(cross, axis=-1) / np.maximum(np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1),
+                                                        1e-12)
+    w = np.clip(sin_k / 0.2, 0.0, 1.0)[:, None]
+    z = _normalize(-b)
+    y = w * _normalize(cross) + (1.0 - w) * heading_y
+    y = _normalize(y - (y * z).sum(-1, keepdims=True) * z)
+    return np.stack([np.cross(y, z), y, z], axis=-1)
+
+
+def clamp_foot_to_ankle(foot: np.ndarray, shank: np.ndarray, pitch_range: tuple[float, float],
+                        roll_range: tuple[float, float]) -> np.ndarray:
+    """[T, 3, 3] foot orientations the G1 ankle (pitch then roll on the shank) can take, nearest ``foot``.
+
+    The sole normal of ``foot`` in the shank frame gives the pitch and roll the target asks for;
+    both are clipped to the ranges and the foot is rebuilt on the shank (so its heading follows
+    the knee plane: the G1 foot cannot yaw against its shank).
+    """
+    n = np.einsum("tji,tj->ti", shank, foot[:, :, 2])        # sole normal in the shank frame
+    roll = np.clip(-np.arcsin(np.clip(n[:, 1], -1.0, 1.0)), *roll_range)
+    pitch = np.clip(np.arctan2(n[:, 0], n[:, 2]), *pitch_range)
+    cp, sp, cr, sr = np.cos(pitch), np.sin(pitch), np.cos(roll), np.sin(roll)
+    z = np.zeros_like(pitch)
+    o = np.ones_like(pitch)
+    ry = np.stack([np.stack([cp, z, sp], -1), np.stack([z, o, z], -1), np.stack([-sp, z, cp], -1)], -2)
+    rx = np.stack([np.stack([o, z, z], -1), np.stack([z, cr, -sr], -1), np.stack([z, sr, cr], -1)], -2)
+    return shank @ ry @ rx

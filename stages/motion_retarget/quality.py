@@ -24,9 +24,9 @@ class ClipQuality:
     iterations_mean: float
     """Mean IK iterations per frame."""
     limit_violations: int
-    """(frame, joint) pairs outside the URDF limits after smoothing (then clipped)."""
+    """(frame, joint) pairs past a URDF limit: after smoothing, or held at it by the IK while asked for more."""
     limit_excess_max: float
-    """Largest excess beyond a limit after smoothing (rad)."""
+    """Largest excess beyond a limit (rad): after smoothing, or the IK's unconstrained step past a held limit."""
     foot_skate_max: float
     """Largest horizontal drift of a sole centre from where its contact began (m)."""
     foot_skate_speed: float
@@ -37,6 +37,8 @@ class ClipQuality:
     """Largest vertical lift applied to keep the feet above the terrain (m)."""
     contact_frac: tuple[float, float]
     """Share of frames in contact (left, right)."""
+    limit_excess_joint: str = ""
+    """The joint of ``limit_excess_max`` (empty when no limit was exceeded)."""
     reasons: list[str] = field(default_factory=list)
     """Why the clip is dropped; empty when kept."""
 
@@ -90,7 +92,8 @@ def verdict(q: ClipQuality, duration: float, frames: int, cfg: QualityConfig) ->
         out.append(f"IK did not converge on {q.unconverged_frames} of {frames} frames "
                    f"(> {cfg.max_unconverged_frac:.0%})")
     if q.limit_excess_max > cfg.max_limit_excess_rad:
-        out.append(f"joint limits exceeded by {q.limit_excess_max:.3f} rad > {cfg.max_limit_excess_rad} rad")
+        out.append(f"joint limits exceeded by {q.limit_excess_max:.3f} rad at {q.limit_excess_joint} "
+                   f"> {cfg.max_limit_excess_rad} rad")
     if q.foot_skate_max > cfg.max_foot_skate_m:
         out.append(f"foot skate {q.foot_skate_max:.3f} m > {cfg.max_foot_skate_m} m")
     if q.penetration_max > cfg.max_penetration_m:

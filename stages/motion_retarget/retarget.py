@@ -13,6 +13,7 @@ from shared.g1 import (
     FOOT_SPHERE_CENTERS,
     FOOT_SPHERE_RADIUS,
     JOINT_LOWER,
+    JOINT_NAMES,
     JOINT_UPPER,
 )
 from stages.motion_retarget.config import RetargetConfig
@@ -23,7 +24,13 @@ from stages.motion_retarget.contacts import (
     estimate_rest_heights,
     ground_feet,
 )
-from stages.motion_retarget.frames import foot_yaw_elevation, pelvis_rotation, torso_rotation
+from stages.motion_retarget.frames import (
+    clamp_foot_to_ankle,
+    foot_yaw_elevation,
+    pelvis_rotation,
+    shank_frames,
+    torso_rotation,
+)
 from stages.motion_retarget.g1_sites import SITES, body_poses, default_q, g1_kinematics, site_positions
 from stages.motion_retarget.ik import IkSettings, KeypointIK
 from stages.motion_retarget.keypoints import KEYPOINTS, KP, SIDES, Ground, KeypointClip
@@ -41,6 +48,10 @@ from stages.motion_retarget.velocities import ClipVelocities, clip_amp_states, c
 ORIENTATION_GROUP = {"pelvis": "pelvis", "torso": "torso", "left_ankle": "foot", "right_ankle": "foot",
                      "left_wrist": "hand", "right_wrist": "hand"}
 """Oriented keypoint -> orientation weight group."""
+
+
+LIMIT_MARGIN = 0.02
+"""Swing-foot targets stay this far inside the ankle's range (rad)."""
 
 
 def position_group(k: str) -> str:
@@ -147,7 +158,7 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
         rest_el[i] = float(np.median(el[sel]))
     foot = g1_foot_geometry()
     g = ground_feet(scaled, contacts, ground, fps, foot, rest_el)
-    targets = g.positions
+    targets = g.positions.copy()
 
     # Task set: every present keypoint with a non-zero weight; orientations where given or derivable.
     w_pos = cfg.ik.position_weights
@@ -155,8 +166,22 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     rot_targets: dict[str, np.ndarray] = {}
     rot_targets["pelvis"] = given_rot.get("pelvis", pelvis_rotation(targets))
     rot_targets["torso"] = given_rot.get("torso", torso_rotation(targets))
+    ankle_pitch = (JOINT_LOWER[JOINT_NAMES.index("left_ankle_pitch_joint")] + LIMIT_MARGIN,
+                   JOINT_UPPER[JOINT_NAMES.index("left_ankle_pitch_joint")] - LIMIT_MARGIN)
+    ankle_roll = (JOINT_LOWER[JOINT_NAMES.index("left_ankle_roll_joint")] + LIMIT_MARGIN,
+                  JOINT_UPPER[JOINT_NAMES.index("left_ankle_roll_joint")] - LIMIT_MARGIN)
     for i, s in enumerate(SIDES):
-        rot_targets[f"{s}_ankle"] = given_rot.get(f"{s}_ankle", g.foot_rotations[:, i])
+        foot_rot = g.foot_rotations[:, i].copy()
+        # A swinging foot takes the human's tilt only as far as the G1 ankle reaches on the target
+        # shank (real feet plantar-flex past the G1's 0.52 rad); stance feet stay flat, hard.
+        swing = ~contacts[:, i]
+        if swing.any() and f"{s}_ankle" not in given_rot:
+            shank = shank_frames(targets[swing, KP[f"{s}_hip"]], targets[swing, KP[f"{s}_knee"]],
+                                 targets[swing, KP[f"{s}_ankle"]], foot_rot[swing, :, 1])
+            foot_rot[swing] = clamp_foot_to_ankle(foot_rot[swing], shank, ankle_pitch, ankle_roll)
+            toe_local = np.array([foot.toe_forward, 0.0, foot.toe_height - foot.ankle_height])
+            targets[swing, KP[f"{s}_toe"]] = targets[swing, KP[f"{s}_ankle"]] + foot_rot[swing] @ toe_local
+        rot_targets[f"{s}_ankle"] = given_rot.get(f"{s}_ankle", foot_rot)
         if f"{s}_wrist" in given_rot:
             rot_targets[f"{s}_wrist"] = given_rot[f"{s}_wrist"]
     w_rot = cfg.ik.orientation_weights
@@ -182,16 +207,19 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     tp = targets[:, [KP[k] for k in pos_keys]]
     tr = np.stack([rot_targets[k] for k in rot_keys], axis=1) if rot_keys else np.zeros((T, 0, 3, 3))
     q0 = _initial_q(targets[0, KP["pelvis"]], rot_targets["pelvis"][0])
-    q_ik, iters, converged = solver.solve(tp, wp, tr, wr, q0)
+    q_ik, iters, converged, demand = solver.solve(tp, wp, tr, wr, q0)
 
     # Smooth joints and base, count limit excess, clip, then keep the feet above the terrain.
     q = q_ik.copy()
     q[:, :3] = lowpass(q_ik[:, :3], fps, cfg.smoothing_hz)
     q[:, 3:7] = lowpass_quaternions_xyzw(q_ik[:, 3:7], fps, cfg.smoothing_hz)
     q[:, 7:] = lowpass(q_ik[:, 7:], fps, cfg.smoothing_hz)
-    excess = np.maximum(JOINT_LOWER - q[:, 7:], q[:, 7:] - JOINT_UPPER)
+    # Limit excess: what smoothing pushed past a limit, or what the IK held at one while the
+    # targets asked for more (its unconstrained step there), whichever is larger.
+    excess = np.maximum(np.maximum(JOINT_LOWER - q[:, 7:], q[:, 7:] - JOINT_UPPER), demand)
     limit_violations = int((excess > 1e-6).sum())
     limit_excess = float(max(0.0, excess.max()))
+    limit_joint = JOINT_NAMES[int(excess.max(axis=0).argmax())] if limit_excess > 0 else ""
     q[:, 7:] = np.clip(q[:, 7:], JOINT_LOWER, JOINT_UPPER)
 
     foot_pos, foot_rot = body_poses(q, FOOT_BODIES)
@@ -213,6 +241,7 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     quality = ClipQuality(
         residual_max=rmax, residual_mean=rmean, unconverged_frames=int((~converged).sum()),
         iterations_mean=float(iters.mean()), limit_violations=limit_violations, limit_excess_max=limit_excess,
+        limit_excess_joint=limit_joint,
         foot_skate_max=skate, foot_skate_speed=skate_speed,
         penetration_max=float(penetration(spheres.reshape(T, -1, 3), FOOT_SPHERE_RADIUS, ground).max()),
         ground_lift_max=float(lift.max()), contact_frac=(float(contacts[:, 0].mean()), float(contacts[:, 1].mean())))

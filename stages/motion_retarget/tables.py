@@ -118,7 +118,7 @@ def write_quality(path: Path, clips: list[RetargetedClip]) -> None:
     rows: dict[str, list] = {k: [] for k in (
         "clip", "clip_index", "kind", "source", "frames", "duration_s", "kept", "verdict", "reason",
         "ik_residual_max_m", "ik_residual_mean_m", "ik_unconverged_frames", "ik_iterations_mean",
-        "joint_limit_violations", "joint_limit_excess_max_rad", "foot_skate_max_m", "foot_skate_speed_mps",
+        "joint_limit_violations", "joint_limit_excess_max_rad", "joint_limit_excess_joint", "foot_skate_max_m", "foot_skate_speed_mps",
         "penetration_max_m", "ground_lift_max_m", "contact_frac_left", "contact_frac_right", "leg_scale")}
     for k in KEYPOINTS:
         rows[f"ik_residual_max_{k}_m"] = []
@@ -133,6 +133,7 @@ def write_quality(path: Path, clips: list[RetargetedClip]) -> None:
                     ik_residual_mean_m=float(np.mean(finite_mean)) if finite_mean else float("nan"),
                     ik_unconverged_frames=q.unconverged_frames, ik_iterations_mean=q.iterations_mean,
                     joint_limit_violations=q.limit_violations, joint_limit_excess_max_rad=q.limit_excess_max,
+                    joint_limit_excess_joint=q.limit_excess_joint,
                     foot_skate_max_m=q.foot_skate_max, foot_skate_speed_mps=q.foot_skate_speed,
                     penetration_max_m=q.penetration_max, ground_lift_max_m=q.ground_lift_max,
                     contact_frac_left=q.contact_frac[0], contact_frac_right=q.contact_frac[1],
@@ -144,6 +145,7 @@ def write_quality(path: Path, clips: list[RetargetedClip]) -> None:
             rows[k].append(v)
     types = {"clip_index": pa.int32(), "frames": pa.int32(), "ik_unconverged_frames": pa.int32(),
              "joint_limit_violations": pa.int32(), "kept": pa.bool_(), "clip": pa.string(), "kind": pa.string(),
-             "source": pa.string(), "verdict": pa.string(), "reason": pa.string()}
+             "source": pa.string(), "verdict": pa.string(), "reason": pa.string(),
+             "joint_limit_excess_joint": pa.string()}
     table = pa.table({k: pa.array(v, types.get(k, pa.float64())) for k, v in rows.items()})
     pq.write_table(table, path)
