@@ -78,7 +78,7 @@ def main() -> None:
     ik_s, iters = [], None
     for _ in range(args.repeats):
         t = time.perf_counter()
-        _, it, conv, _ = solver.solve(tp, wp, tr, wr, q_init)
+        _, it, conv = solver.solve(tp, wp, tr, wr, q_init)
         ik_s.append(time.perf_counter() - t)
         iters = it
     model, data = solver.model, solver.data

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -546,3 +547,215 @@ def test_cli_bad_input_writes_nothing(lafan_bvh, tmp_path, capsys):
     assert cli_main([str(lafan_bvh), "--skeleton", "mixamo", "--out", str(out)]) == 2
     assert "unknown skeleton 'mixamo'" in capsys.readouterr().err
     assert not out.exists()
+
+
+# ----------------------------------------------------------------------------- real and human-proportioned mocap
+
+FIXTURES = Path(__file__).parent / "fixtures" / "mocap"
+
+
+def _assert_gates(q: dict, frames: int) -> None:
+    """The issue's gates on one quality.parquet row (the stage's drop thresholds, asserted as numbers)."""
+    assert q["ik_residual_mean_m"] <= 0.04, q["ik_residual_mean_m"]
+    assert q["ik_residual_max_m"] <= 0.15, q["ik_residual_max_m"]
+    assert q["ik_unconverged_frames"] <= 0.05 * frames, q["ik_unconverged_frames"]
+    assert q["joint_limit_excess_max_rad"] <= 0.05, (q["joint_limit_excess_max_rad"], q["joint_limit_excess_joint"])
+    assert q["foot_skate_max_m"] <= 0.03, q["foot_skate_max_m"]
+    assert q["kept"], q["reason"]
+
+
+@pytest.mark.parametrize("name", ["cmu_131_02.bvh", "cmu_131_02_metres.bvh"])
+def test_real_cmu_walk_is_kept_and_walks(name, tmp_path, capsys):
+    """The real CMU 131_02 walk (3dsMax-friendly naming, ASF units or metres) through the CLI."""
+    out = tmp_path / "out"
+    assert cli_main([str(FIXTURES / name), "--skeleton", "cmu", "--out", str(out), "--no-mcap", "--no-plots"]) == 0
+    assert "kept    cmu_131_02" in capsys.readouterr().out
+    q = pq.read_table(out / "quality.parquet").to_pylist()[0]
+    _assert_gates(q, q["frames"])
+    assert q["frames"] == 520 and abs(q["duration_s"] - 10.38) < 0.01      # 1247 frames at 120 Hz -> 50 Hz
+    # It comes out as a walk: the base travels, both feet step in turn, knees fold in swing.
+    t = pq.read_table(out / "motions.parquet")
+    root = np.stack(t["root_pos"].to_numpy(zero_copy_only=False))
+    assert np.linalg.norm(root[-1, :2] - root[0, :2]) > 1.0
+    assert 0.70 < root[:, 2].min() and root[:, 2].max() < 0.85             # upright G1 pelvis heights
+    from stages.motion_retarget.contacts import runs
+    for side in ("left", "right"):
+        assert len(runs(np.array(t[f"contact_{side}"]))) >= 8, side
+    q_j = np.stack(t["joint_pos"].to_numpy(zero_copy_only=False))
+    for side in ("left", "right"):
+        knee = q_j[:, JOINT_NAMES.index(f"{side}_knee_joint")]
+        assert knee.max() - knee.min() > 0.7, (side, knee.min(), knee.max())
+
+
+def test_cmu_profile_resolves_shoulders_from_the_hierarchy(tmp_path):
+    from stages.motion_retarget.skeletons import resolve_joints
+
+    cmu = load_profile("cmu")
+    # 3dsMax-friendly: LeftShoulder is the shoulder (parent of LeftElbow), LeftCollar the clavicle.
+    real = parse_bvh(FIXTURES / "cmu_131_02.bvh")
+    j = {k: real.names[i] for k, i in resolve_joints(cmu, real).items()}
+    assert (j["left_shoulder"], j["left_elbow"], j["left_wrist"]) == ("LeftShoulder", "LeftElbow", "LeftWrist")
+    assert (j["right_shoulder"], j["left_hip"], j["torso"]) == ("RightShoulder", "LeftHip", "Chest2")
+    # MotionBuilder-friendly: LeftShoulder is the clavicle above LeftArm; LeftArm is the shoulder.
+    path = tmp_path / "mb.bvh"
+    rots, root = squat_motion(_CMU_NAMES)
+    write_bvh(path, cmu_skeleton(), rots, root, scale=100.0)
+    mb = parse_bvh(path)
+    assert mb.names[mb.parents[mb.names.index("LeftArm")]] == "LeftShoulder"
+    # The profile order does not decide: with LeftShoulder listed first, the hierarchy still does.
+    y = tmp_path / "order.yaml"
+    y.write_text(Path(cmu.path).read_text().replace("[LeftArm, LeftUpperArm, LeftShoulder]",
+                                                     "[LeftShoulder, LeftUpperArm, LeftArm]"))
+    for prof in (cmu, load_profile(y)):
+        assert mb.names[resolve_joints(prof, mb)["left_shoulder"]] == "LeftArm"
+        assert real.names[resolve_joints(prof, real)["left_shoulder"]] == "LeftShoulder"
+    # A candidate that is not above the elbow is refused by name.
+    y.write_text(Path(cmu.path).read_text().replace("[LeftArm, LeftUpperArm, LeftShoulder]", "[Head]"))
+    with pytest.raises(SkeletonError, match=r"left_shoulder: none of the joints Head is above LeftElbow"):
+        resolve_joints(load_profile(y), real)
+
+
+def _arc(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """[T, 3, 3] shortest-arc rotations taking unit vectors u [T, 3] to v [T, 3]."""
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    axis = np.cross(u, v)
+    s = np.linalg.norm(axis, axis=-1, keepdims=True)
+    ang = np.arctan2(s[:, 0], (u * v).sum(-1))
+    rv = np.where(s > 1e-12, axis / np.maximum(s, 1e-12), 0.0) * ang[:, None]
+    return Rotation.from_rotvec(rv).as_matrix()
+
+
+# A human-proportioned, CMU-like skeleton (3dsMax-friendly names), offsets in body axes
+# (forward, left, up) at the rest pose: the root sits 10 cm above and 3 cm behind the hip
+# centre, the thighs and shanks are angled 20 deg outward at rest (as CMU's are), hips are
+# 18 cm apart (the G1's: 23 cm), clavicles carry the shoulders.
+_SIN20, _COS20 = math.sin(math.radians(20)), math.cos(math.radians(20))
+HUMAN = [
+    ("Hips", None, (0, 0, 0)),
+    ("LHipJoint", "Hips", (0, 0, 0)), ("LeftHip", "LHipJoint", (0.03, 0.09, -0.10)),
+    ("LeftKnee", "LeftHip", (0, 0.44 * _SIN20, -0.44 * _COS20)),
+    ("LeftAnkle", "LeftKnee", (0, 0.43 * _SIN20, -0.43 * _COS20)), ("LeftToe", "LeftAnkle", (0.14, 0, -0.055)),
+    ("LeftToe_End", "LeftToe", (0.05, 0, 0)),
+    ("RHipJoint", "Hips", (0, 0, 0)), ("RightHip", "RHipJoint", (0.03, -0.09, -0.10)),
+    ("RightKnee", "RightHip", (0, -0.44 * _SIN20, -0.44 * _COS20)),
+    ("RightAnkle", "RightKnee", (0, -0.43 * _SIN20, -0.43 * _COS20)), ("RightToe", "RightAnkle", (0.14, 0, -0.055)),
+    ("RightToe_End", "RightToe", (0.05, 0, 0)),
+    ("lowerback", "Hips", (0, 0, 0)), ("Chest", "lowerback", (0.015, 0, 0.10)), ("Chest2", "Chest", (0.015, 0, 0.10)),
+    ("lowerneck", "Chest2", (0, 0, 0.17)), ("Neck", "lowerneck", (0.01, 0, 0.08)), ("Head", "Neck", (0.02, 0, 0.09)),
+    ("Head_End", "Head", (0, 0, 0.15)),
+    ("LeftCollar", "Chest2", (0, 0, 0.12)), ("LeftShoulder", "LeftCollar", (0, 0.18, 0.05)),
+    ("LeftElbow", "LeftShoulder", (0, 0, -0.29)), ("LeftWrist", "LeftElbow", (0, 0, -0.26)),
+    ("LFingers", "LeftWrist", (0, 0, -0.09)), ("LFingers_End", "LFingers", (0, 0, -0.05)),
+    ("RightCollar", "Chest2", (0, 0, 0.12)), ("RightShoulder", "RightCollar", (0, -0.18, 0.05)),
+    ("RightElbow", "RightShoulder", (0, 0, -0.29)), ("RightWrist", "RightElbow", (0, 0, -0.26)),
+    ("RFingers", "RightWrist", (0, 0, -0.09)), ("RFingers_End", "RFingers", (0, 0, -0.05)),
+]
+# Body axes -> file axes of a Y-up BVH facing +x: (forward, left, up) -> (x, y, z) = (forward, up, -left).
+_B = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])
+
+
+def human_walk_bvh(path: Path, speed: float = 1.2, seconds: float = 6.0, fps: float = 60.0) -> dict:
+    """Write a walk of the HUMAN skeleton (Y up, cm) that follows the procedural gait; returns its keypoints."""
+    from stages.motion_retarget.frames import pelvis_frame, torso_frame
+
+    clip = proc.walk_clip(speed, seconds, fps)
+    P = clip.positions                                           # world, z up: body axes = world axes here
+    skel = {n: (par, np.array(off, dtype=float)) for n, par, off in HUMAN}
+    G: dict[str, np.ndarray] = {}                                 # global rotations, world frame
+    X: dict[str, np.ndarray] = {}                                 # global positions
+    hipc = 0.5 * (P[:, KP["left_hip"]] + P[:, KP["right_hip"]])
+    G["Hips"] = pelvis_frame(np.where(np.isnan(P), 0.0, P))       # y along the hip line, z toward the chest
+    X["Hips"] = hipc + G["Hips"] @ np.array([-0.03, 0.0, 0.10])
+    trunk = torso_frame(P)
+    aim = {"LeftHip": "left_knee", "LeftKnee": "left_ankle", "LeftAnkle": "left_toe",
+           "RightHip": "right_knee", "RightKnee": "right_ankle", "RightAnkle": "right_toe",
+           "LeftShoulder": "left_elbow", "LeftElbow": "left_wrist", "LeftWrist": "left_hand",
+           "RightShoulder": "right_elbow", "RightElbow": "right_wrist", "RightWrist": "right_hand"}
+    child = {par: n for n, par, _ in HUMAN if par and not n.endswith("_End") and par in aim}
+    for name, parent, _ in HUMAN[1:]:
+        if name.endswith("_End"):
+            continue
+        X[name] = X[parent] + G[parent] @ skel[name][1]
+        if name == "Chest":        # the spine shares the pelvis -> trunk rotation
+            rel = Rotation.from_matrix(np.transpose(G["Hips"], (0, 2, 1)) @ trunk)
+            G[name] = G["Hips"] @ Rotation.from_rotvec(0.5 * rel.as_rotvec()).as_matrix()
+        elif name == "Chest2":
+            G[name] = trunk
+        elif name in aim:          # swing the bone from where the parent carries it onto the gait's direction
+            u = G[parent] @ skel[child[name]][1]
+            G[name] = _arc(u, P[:, KP[aim[name]]] - X[name]) @ G[parent]
+        else:
+            G[name] = G[parent]
+    rotations = {}
+    for name, parent, _ in HUMAN:
+        if name.endswith("_End"):
+            continue
+        local = G[name] if parent is None else np.transpose(G[parent], (0, 2, 1)) @ G[name]
+        order = "ZXY" if parent is None else "ZYX"
+        rotations[name] = Rotation.from_matrix(_B @ local @ _B.T).as_euler(order, degrees=True)
+    skeleton = [(n, par, tuple(_B @ np.array(off))) for n, par, off in HUMAN]
+    write_bvh(path, skeleton, rotations, X["Hips"] @ _B.T, scale=100.0, frame_time=1.0 / fps)
+    return {"clip": clip, "X": X}
+
+
+def test_human_proportioned_bvh_walk_passes_the_gates(tmp_path):
+    """Angled thighs, a root off the hip centre, 18 cm hips, clavicles: a walk retargets within every gate."""
+    path = tmp_path / "human_walk.bvh"
+    made = human_walk_bvh(path)
+    bvh = parse_bvh(path)
+    kp = keypoints_from_bvh(bvh, load_profile("cmu"))
+    # The file is what was built: the legs follow the gait (to the mm: the BVH bones keep their
+    # lengths where the gait over-reaches), the root is 10 cm above the hip centre.
+    clip = made["clip"]
+    for k in ("left_ankle", "right_knee", "left_toe"):
+        assert np.linalg.norm(kp.pos(k) - clip.pos(k), axis=-1).max() < 0.01, k
+    hipc = 0.5 * (kp.pos("left_hip") + kp.pos("right_hip"))
+    assert np.linalg.norm(kp.pos("pelvis") - hipc, axis=-1).min() > 0.09
+    out = retarget_clip(kp, RetargetConfig())
+    q = out.quality
+    finite = [v for v in q.residual_mean.values() if np.isfinite(v)]
+    row = {"ik_residual_mean_m": float(np.mean(finite)), "ik_residual_max_m": max(
+        v for v in q.residual_max.values() if np.isfinite(v)), "ik_unconverged_frames": q.unconverged_frames,
+        "joint_limit_excess_max_rad": q.limit_excess_max, "joint_limit_excess_joint": q.limit_excess_joint,
+        "foot_skate_max_m": q.foot_skate_max, "kept": q.kept, "reason": "; ".join(q.reasons)}
+    _assert_gates(row, out.num_frames)
+    # G1-sized stride: the base moves at ~0.73 of the human's 1.2 m/s once the walk is under way.
+    mid = slice(out.num_frames // 3, 2 * out.num_frames // 3)
+    assert 0.6 < out.vel.base_lin_vel[mid, 0].mean() < 1.1, out.vel.base_lin_vel[mid, 0].mean()
+
+
+def test_a_split_is_dropped_for_joint_limits():
+    """A front split with flat feet needs ankle pitch far past the G1's range: dropped, naming the limit."""
+    body = proc.HumanBody()
+    fps, T = 50.0, 151
+    s = np.clip(np.arange(T) / (T - 1) * 1.5, 0, 1)             # into the split over 2 s, then hold
+    d = 0.08 + 0.62 * s                                          # ankle half-distance along x
+    leg = body.thigh + body.shank
+    z_hip = np.sqrt(leg ** 2 * 0.998 - d ** 2) + body.ankle_height
+    P = np.full((T, len(KEYPOINTS), 3), np.nan)
+    P[:, KP["pelvis"]] = np.stack([np.zeros(T), np.zeros(T), z_hip], -1)
+    for side, sgn, fwd in (("left", 1, 1), ("right", -1, -1)):
+        hip = P[:, KP["pelvis"]] + [0, sgn * body.hip_half_width, 0]
+        ankle = np.stack([fwd * d, np.full(T, sgn * body.hip_half_width), np.full(T, body.ankle_height)], -1)
+        P[:, KP[f"{side}_hip"]] = hip
+        P[:, KP[f"{side}_ankle"]] = ankle
+        P[:, KP[f"{side}_knee"]] = hip + body.thigh / leg * (ankle - hip)
+        P[:, KP[f"{side}_toe"]] = ankle + [body.toe_forward, 0, body.toe_height - body.ankle_height]
+        sh = P[:, KP["pelvis"]] + [0, sgn * body.shoulder_half_width, body.shoulder_height]
+        P[:, KP[f"{side}_shoulder"]] = sh
+        P[:, KP[f"{side}_elbow"]] = sh - [0, 0, body.upper_arm]
+        P[:, KP[f"{side}_wrist"]] = sh - [0, 0, body.upper_arm + body.forearm]
+    P[:, KP["torso"]] = P[:, KP["pelvis"]] + [0, 0, body.torso_height]
+    P[:, KP["head"]] = P[:, KP["pelvis"]] + [0, 0, body.head_height]
+    present = np.ones(len(KEYPOINTS), bool)
+    present[[KP["left_hand"], KP["right_hand"]]] = False
+    clip = KeypointClip(name="split", kind="test", source="test:split", fps=fps, positions=P, present=present,
+                        ground=Ground(0.0), foot_rest_height={"ankle": body.ankle_height, "toe": body.toe_height})
+    out = retarget_clip(clip, RetargetConfig())
+    assert not out.kept
+    assert out.contacts[-20:].all(), "both feet stay planted in the split"
+    reason = next((r for r in out.quality.reasons if r.startswith("joint limits exceeded")), None)
+    assert reason is not None, out.quality.reasons
+    assert out.quality.limit_excess_max > 0.2
+    assert re.search(r"at (left|right)_(ankle_pitch|hip_pitch|knee)_joint", reason), reason

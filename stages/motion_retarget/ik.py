@@ -139,12 +139,8 @@ class KeypointIK:
         return cost, b, Jp, Ja
 
     def solve_frame(self, q: np.ndarray, tp: np.ndarray, wp: np.ndarray, tr: np.ndarray, wr: np.ndarray,
-                    iters: int) -> tuple[np.ndarray, int, bool, np.ndarray]:
+                    iters: int) -> tuple[np.ndarray, int, bool]:
         """Refine q [36] toward targets tp [K,3] (weights wp [K]) and tr [R,3,3] (wr [R, 3], per world axis).
-
-        Returns q, iterations, converged, and the limit demand [29]: how far past its limit each
-        held joint would go by the unconstrained step at the final iterate (rad, 0 for free joints),
-        i.e. how much more range the targets ask of the G1 than it has.
 
         Levenberg-Marquardt: a step that raises the cost is rejected and the damping grows
         tenfold; an accepted one shrinks it. Real mocap needs this: bare Gauss-Newton from a
@@ -160,7 +156,6 @@ class KeypointIK:
         q = q.copy()
         cost, b, Jp, Ja = self._cost(q, tp, wp, tr, wr)
         mu = s.damping
-        demand = np.zeros(nv - 6)
         for it in range(1, iters + 1):
             A = (Jp * pmask).reshape(-1, nv)
             if len(rmask):
@@ -171,9 +166,6 @@ class KeypointIK:
             dq = self._solve_free(H0, g, mu, None)
             # Active set: a joint at a limit is held there only while the step pushes it outward.
             held = ((q[7:] <= self.lower) & (dq[6:] < 0)) | ((q[7:] >= self.upper) & (dq[6:] > 0))
-            # One-coordinate Newton step of each held joint: how far it alone would go (not the full
-            # step, which weakly determined joints such as ankle roll amplify).
-            demand = np.where(held, np.abs(g[6:]) / np.diag(H0)[6:], 0.0)
             if held.any():
                 free = np.ones(nv, dtype=bool)
                 for _ in range(3):
@@ -190,7 +182,7 @@ class KeypointIK:
             q_new[7:] = np.clip(q_new[7:], self.lower, self.upper)
             step = max(float(np.abs(dq[:6]).max()), float(np.abs(q_new[7:] - q[7:]).max()))
             if step < s.tol:  # converged; a step this small cannot raise the cost materially
-                return q_new, it, True, demand
+                return q_new, it, True
             c_new, b_new, Jp_new, Ja_new = self._cost(q_new, tp, wp, tr, wr)
             if c_new <= cost:
                 # Also converged when the cost stalls: a step along a near-null direction (wrist
@@ -199,10 +191,10 @@ class KeypointIK:
                 q, cost, b, Jp, Ja = q_new, c_new, b_new, Jp_new, Ja_new
                 mu = max(s.damping, mu * 0.3)
                 if stalled:
-                    return q, it, True, demand
+                    return q, it, True
             else:
                 mu *= 10.0
-        return q, iters, False, demand
+        return q, iters, False
 
     def _solve_free(self, H0: np.ndarray, g: np.ndarray, mu: float, free: np.ndarray | None) -> np.ndarray:
         """Damped Newton step on the free dofs only (held dofs get zero; None: all free)."""
@@ -221,10 +213,9 @@ class KeypointIK:
         return dq
 
     def solve(self, tp: np.ndarray, wp: np.ndarray, tr: np.ndarray, wr: np.ndarray, q_init: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Whole clip: tp [T,K,3], wp [T,K], tr [T,R,3,3], wr [T,R] or [T,R,3] -> q [T,36], iterations [T],
-        converged [T], limit demand [T, 29] (rad, see ``solve_frame``). Orientation weights per world
-        axis (x, y, z) let a task leave the yaw free."""
+        converged [T]. Orientation weights per world axis (x, y, z) let a task leave the yaw free."""
         wr = np.asarray(wr, dtype=np.float64)
         if wr.ndim == 2:
             wr = np.repeat(wr[:, :, None], 3, axis=2)
@@ -232,7 +223,6 @@ class KeypointIK:
         Q = np.zeros((T, self.model.nq))
         iters = np.zeros(T, dtype=np.int32)
         conv = np.zeros(T, dtype=bool)
-        demand = np.zeros((T, self.model.nv - 6))
         q = np.asarray(q_init, dtype=np.float64)
         s = self.settings
         pin = self._pin
@@ -240,7 +230,7 @@ class KeypointIK:
             if t >= 2:  # warm start: previous solution, advanced at its last velocity
                 q = pin.integrate(self.model, Q[t - 1], pin.difference(self.model, Q[t - 2], Q[t - 1]))
                 q[7:] = np.clip(q[7:], self.lower, self.upper)
-            q, iters[t], conv[t], demand[t] = self.solve_frame(q, tp[t], wp[t], tr[t], wr[t],
-                                                               s.first_frame_iters if t == 0 else s.max_iters)
+            q, iters[t], conv[t] = self.solve_frame(q, tp[t], wp[t], tr[t], wr[t],
+                                                    s.first_frame_iters if t == 0 else s.max_iters)
             Q[t] = q
-        return Q, iters, conv, demand
+        return Q, iters, conv

@@ -127,6 +127,27 @@ def _initial_q(pelvis_target: np.ndarray, pelvis_rot: np.ndarray) -> np.ndarray:
     return q
 
 
+def limit_demand(solver: KeypointIK, q: np.ndarray, tp: np.ndarray, wp: np.ndarray, tr: np.ndarray,
+                 wr: np.ndarray, residual_m: float) -> np.ndarray:
+    """[T, 29] how far past its limits each joint would go to track the targets (rad, >= 0).
+
+    Frames with a keypoint residual above ``residual_m`` are solved again from their solution with
+    the joint limits removed; a motion the G1 cannot make (a split with flat feet) then shows the
+    range it lacks, instead of only a large residual somewhere down the chain.
+    """
+    out = np.zeros((q.shape[0], len(JOINT_LOWER)))
+    P = site_positions(q)[:, [KP[k] for k in solver.position_keys]]
+    bad = np.flatnonzero(np.linalg.norm(P - tp, axis=-1).max(axis=1) > residual_m)
+    if not len(bad):
+        return out
+    free = KeypointIK(solver.position_keys, solver.orientation_keys, JOINT_LOWER - 2 * np.pi,
+                      JOINT_UPPER + 2 * np.pi, solver.q_posture, solver.settings)
+    for t in bad:
+        qf, _, _ = free.solve_frame(q[t], tp[t], wp[t], tr[t], wr[t], 4 * solver.settings.max_iters)
+        out[t] = np.maximum(0.0, np.maximum(JOINT_LOWER - qf[7:], qf[7:] - JOINT_UPPER))
+    return out
+
+
 def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     """Resample, scale, ground, solve IK, smooth, differentiate and grade one keypoint clip."""
     fps = cfg.fps
@@ -207,15 +228,16 @@ def retarget_clip(clip: KeypointClip, cfg: RetargetConfig) -> RetargetedClip:
     tp = targets[:, [KP[k] for k in pos_keys]]
     tr = np.stack([rot_targets[k] for k in rot_keys], axis=1) if rot_keys else np.zeros((T, 0, 3, 3))
     q0 = _initial_q(targets[0, KP["pelvis"]], rot_targets["pelvis"][0])
-    q_ik, iters, converged, demand = solver.solve(tp, wp, tr, wr, q0)
+    q_ik, iters, converged = solver.solve(tp, wp, tr, wr, q0)
+    demand = limit_demand(solver, q_ik, tp, wp, tr, wr, cfg.quality.max_residual_m / 2)
 
     # Smooth joints and base, count limit excess, clip, then keep the feet above the terrain.
     q = q_ik.copy()
     q[:, :3] = lowpass(q_ik[:, :3], fps, cfg.smoothing_hz)
     q[:, 3:7] = lowpass_quaternions_xyzw(q_ik[:, 3:7], fps, cfg.smoothing_hz)
     q[:, 7:] = lowpass(q_ik[:, 7:], fps, cfg.smoothing_hz)
-    # Limit excess: what smoothing pushed past a limit, or what the IK held at one while the
-    # targets asked for more (its unconstrained step there), whichever is larger.
+    # Limit excess: what smoothing pushed past a limit, or how far past one the targets ask the
+    # joints to go (the limit-free re-solve of badly tracked frames), whichever is larger.
     excess = np.maximum(np.maximum(JOINT_LOWER - q[:, 7:], q[:, 7:] - JOINT_UPPER), demand)
     limit_violations = int((excess > 1e-6).sum())
     limit_excess = float(max(0.0, excess.max()))
