@@ -14,6 +14,7 @@ stages:
       - artifacts/motion_retarget/motions.parquet
       - artifacts/motion_retarget/motions.mcap
       - artifacts/motion_retarget/quality.parquet
+      - artifacts/motion_retarget/joint_stats.parquet
       - artifacts/motion_retarget/plots
 
   terrain_gen:

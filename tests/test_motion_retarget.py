@@ -484,7 +484,45 @@ def test_stage_outputs_schema_amp_layout_and_drop_reporting(tmp_path, capsys):
             assert [j.name for j in msg.joints] == list(JOINT_NAMES)
     assert tf == js == sum(qd["frames"])
     assert set(read_metadata(out / "motions.mcap")) == {f"clip:{c}" for c in qd["clip"]}
-    assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(f"{c}.png" for c in qd["clip"])
+    assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(
+        [f"{c}.png" for c in qd["clip"]] + ["joint_stats.png"])
+    # joint_stats.parquet: each joint's spread over the kept frames, as motions.parquet has them
+    js = pq.read_table(out / "joint_stats.parquet").to_pydict()
+    q_kept = np.array(d["joint_pos"])
+    assert js["joint"] == list(JOINT_NAMES) and js["frames"][0] == len(q_kept)
+    np.testing.assert_allclose(js["pos_std_rad"], q_kept.std(axis=0), atol=1e-5)
+    np.testing.assert_allclose(js["pos_range_rad"], np.ptp(q_kept, axis=0), atol=1e-5)
+    np.testing.assert_allclose(js["vel_std_radps"], np.array(d["joint_vel"]).std(axis=0), rtol=1e-4, atol=1e-5)
+    assert js["held_still"] == [bool(v < 0.02) for v in js["pos_std_rad"]]
+    assert "joints the kept reference holds still (std < 0.02 rad):" in log
+
+
+LEGITIMATELY_STILL = {"left_wrist_yaw_joint", "right_wrist_yaw_joint"}
+"""Joints the G1 holds near-still while walking (see the stage README): radial/ulnar deviation."""
+
+
+def test_cpu_profile_reference_moves_every_joint_but_the_wrist_yaws(tmp_path):
+    """The cpu profile's kept procedural set: every joint std >= 0.02 rad but the wrist yaws."""
+    from shared.pipeline.spec import load
+    from stages.motion_retarget.dataset import joint_stats
+
+    cfg = load(Path(__file__).resolve().parents[1] / "pipeline.yaml").resolve_params("cpu")["motion_retarget"]
+    clips = [retarget_clip(c, cfg) for c in proc_clips(cfg)]
+    kept = [c for c in clips if c.kept]
+    assert len(kept) == len(clips), [(c.name, c.quality.reasons) for c in clips if not c.kept]
+    stats = joint_stats(kept).to_pydict()
+    std = dict(zip(stats["joint"], stats["pos_std_rad"], strict=True))
+    low = {j for j, v in std.items() if v < 0.02}
+    assert low == LEGITIMATELY_STILL, {j: round(std[j], 4) for j in low ^ LEGITIMATELY_STILL}
+    # the joints the discriminator used to separate on (issue: std 0.001-0.07) now move like a person's
+    for j in ("waist_pitch_joint", "waist_roll_joint", "left_shoulder_roll_joint", "left_wrist_roll_joint"):
+        assert std[j] >= 0.03, (j, std[j])
+
+
+def proc_clips(cfg):
+    from stages.motion_retarget.sources import procedural_clips
+
+    return procedural_clips(cfg.procedural)[0]
 
 
 def test_foxglove_mcap_writer_round_trip(tmp_path):

@@ -1,6 +1,6 @@
 """Standalone retargeting: ``python -m stages.motion_retarget FILE_OR_FOLDER ... --out DIR``.
 
-Writes motions.parquet, motions.mcap, quality.parquet and plots/ into DIR, exactly as the
+Writes motions.parquet, motions.mcap, quality.parquet, joint_stats.parquet and plots/ into DIR, as the
 pipeline stage does, so a user can check their own BVH data before a full pipeline run.
 Output appears only when everything succeeded: it is written to a temporary folder
 beside DIR and moved in at the end.
@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(
         prog="python -m stages.motion_retarget",
         description="Retarget BVH motion (files or folders) to the Unitree G1 and write motions.parquet, "
-                    "motions.mcap, quality.parquet and plots/ into --out.")
+                    "motions.mcap, quality.parquet, joint_stats.parquet and plots/ into --out.")
     p.add_argument("paths", nargs="*", help="BVH files or folders (searched recursively)")
     p.add_argument("--skeleton", default="lafan1", help="skeleton profile: lafan1, cmu or PATH.yaml (default lafan1)")
     p.add_argument("--out", required=True, help="output folder")

@@ -112,17 +112,51 @@ class Gait:
     lean: float
     """Forward trunk lean (rad)."""
     arm_swing: float
-    """Shoulder flexion amplitude (rad)."""
+    """Shoulder flexion amplitude (rad), opposite to the same-side leg."""
     elbow: float
-    """Elbow flexion (rad)."""
+    """Mean elbow flexion (rad)."""
     clearance: float
     """Least swing apex height above the straight line (m)."""
     pelvis_yaw: float = 0.05
-    """Pelvis yaw oscillation amplitude (rad)."""
+    """Pelvis rotation amplitude (rad), with the forward leg."""
     trunk_yaw: float = 0.04
-    """Trunk counter-rotation amplitude (rad)."""
+    """Thorax counter-rotation amplitude (rad), against the pelvis."""
     swing_pitch: float = 0.35
     """Largest toe-down foot pitch, early in swing (rad): the foot follows the folding shank."""
+    pelvis_roll: float = 0.05
+    """Pelvic obliquity amplitude (rad): the swing-side hip drops."""
+    pelvis_tilt: float = 0.025
+    """Pelvic tilt amplitude (rad), twice per stride."""
+    trunk_pitch: float = 0.02
+    """Thorax flexion-extension amplitude (rad), twice per stride, against the pelvic tilt."""
+    trunk_roll: float = 0.015
+    """Thorax lateral lean amplitude (rad) toward the stance side (it stays nearly upright)."""
+    elbow_swing: float = 0.12
+    """Elbow flexion amplitude (rad), flexing as the shoulder flexes."""
+    arm_abduction: float = 0.12
+    """Mean shoulder abduction (rad)."""
+    abduction_swing: float = 0.03
+    """Shoulder abduction amplitude (rad), more abduction on the backswing."""
+    wrist_swing: float = 0.07
+    """Wrist flexion amplitude (rad): the hand trails the forearm's swing."""
+    forearm_roll: float = 0.06
+    """Forearm pronation amplitude (rad) with the swing, about a neutral, thumb-forward hand."""
+
+
+# Upper-body amplitudes, human walking (the retargeter then maps them onto the G1):
+# - shoulder flexion-extension ~24 deg total at free speed (~1.3 m/s), ~33 deg fast; elbow
+#   ~20 deg total about ~25 deg mean flexion, in phase with the shoulder (Murray, Sepic and
+#   Barnard 1967, "Patterns of sagittal rotation of the upper limbs in walking", Phys. Ther.
+#   47:272); arm swing grows about linearly with speed (Meyns, Bruijn and Duysens 2013, "The
+#   how and why of arm swing during human walking", Gait Posture 38:555);
+# - pelvis: rotation +-4-5 deg, obliquity +-4 deg (the swing side drops), tilt +-2 deg twice per
+#   stride (Perry and Burnfield 2010, "Gait Analysis: Normal and Pathological Function", 2nd ed.);
+# - thorax: counter-rotation against the pelvis growing with speed (~+-3-6 deg; Bruijn et al. 2008,
+#   "Coordination of leg swing, thorax rotations, and pelvis rotations during gait", Gait Posture
+#   27:455), lateral flexion ~7 deg and flexion-extension ~2-4 deg total, twice per stride
+#   (Thorstensson et al. 1984, "Trunk movements in human locomotion", Acta Physiol. Scand. 121:9).
+# Not from a reference (none reviewed gives them): shoulder abduction +-2 deg about 7 deg, a hand
+# that trails the forearm by +-4 deg of wrist flexion and +-3.5 deg of forearm pronation.
 
 
 def walk_gait(speed: float, body: HumanBody = HumanBody()) -> tuple[Gait, float]:
@@ -131,9 +165,14 @@ def walk_gait(speed: float, body: HumanBody = HumanBody()) -> tuple[Gait, float]
     A little faster than adult data (1.2 + 0.5 v) because the feet stay flat: without heel strike
     and toe-off a long step would force a deep pelvis dip."""
     cadence = 1.4 + 0.6 * speed
+    v = speed
     gait = Gait(period=1.0 / cadence, swing_frac=0.78, height=body.ankle_height + 0.955 * body.leg,
-                bob=0.015 + 0.02 * speed, bob_sign=1.0, sway=0.03 - 0.008 * speed, lean=0.03 + 0.03 * speed,
-                arm_swing=0.12 + 0.15 * speed, elbow=0.3 + 0.1 * speed, clearance=0.05)
+                bob=0.015 + 0.02 * v, bob_sign=1.0, sway=0.03 - 0.008 * v, lean=0.03 + 0.03 * v,
+                arm_swing=0.05 + 0.12 * v, elbow=0.3 + 0.1 * v, clearance=0.05,
+                pelvis_yaw=0.03 + 0.03 * v, trunk_yaw=0.02 + 0.03 * v, pelvis_roll=0.04 + 0.02 * v,
+                pelvis_tilt=0.015 + 0.01 * v, trunk_pitch=0.01 + 0.01 * v, trunk_roll=0.01 + 0.005 * v,
+                elbow_swing=0.06 + 0.08 * v, abduction_swing=0.02 + 0.01 * v, wrist_swing=0.04 + 0.03 * v,
+                forearm_roll=0.03 + 0.03 * v)
     return gait, speed / cadence
 
 
@@ -142,7 +181,9 @@ def jog_gait(speed: float, body: HumanBody = HumanBody()) -> tuple[Gait, float]:
     cadence = 2.4 + 0.15 * speed
     gait = Gait(period=1.0 / cadence, swing_frac=1.3, height=body.ankle_height + 0.94 * body.leg,
                 bob=0.05, bob_sign=-1.0, sway=0.01, lean=0.12, arm_swing=0.45, elbow=1.35, clearance=0.09,
-                pelvis_yaw=0.07, trunk_yaw=0.06, swing_pitch=0.7)
+                pelvis_yaw=0.09, trunk_yaw=0.09, swing_pitch=0.7, pelvis_roll=0.06, pelvis_tilt=0.03,
+                trunk_pitch=0.03, trunk_roll=0.02, elbow_swing=0.2, arm_abduction=0.2, abduction_swing=0.04,
+                wrist_swing=0.1, forearm_roll=0.08)
     return gait, speed / cadence
 
 
@@ -419,19 +460,32 @@ def synthesize(name: str, kind: str, holds: list[list[Foothold]], duration: floa
     # Yaw offsets and the leg-phase signal (left foot ahead -> +1).
     rel = ((ankle[:, 0, :2] - ankle[:, 1, :2]) * fwd).sum(-1)
     phase = np.clip(_smooth(rel, 0.05 * T, fps) / max(step_length, 0.2), -1.0, 1.0)
+    # Twice-per-stride signal: +1 in double support (a foot far ahead), -1 at mid-stance.
+    double = 2.0 * phase ** 2 - 1.0
+    side_s = _smooth(stance_side, 0.2 * T, fps)
+    still = 0.0 if idle else 1.0
     pelvis_yaw = heading - gait.pelvis_yaw * phase
-    pelvis_roll = -0.03 * _smooth(stance_side, 0.2 * T, fps) * (0.0 if idle else 1.0)
-    hip_off = np.einsum("tij,j->ti", _rz(pelvis_yaw) @ _rx(pelvis_roll), [0.0, body.hip_half_width, 0.0])
+    pelvis_roll = gait.pelvis_roll * side_s * still            # + roll: the right (swing) hip drops
+    pelvis_tilt = gait.pelvis_tilt * double * still
+    if idle:  # standing: slow, small pelvis motions
+        pelvis_roll = 0.02 * np.sin(2 * np.pi * t / 5.0)
+        pelvis_tilt = 0.02 * np.sin(2 * np.pi * t / 6.1)
+    R_pelvis = _rz(pelvis_yaw) @ _rx(pelvis_roll) @ _ry(pelvis_tilt)
+    hip_off = np.einsum("tij,j->ti", R_pelvis, [0.0, body.hip_half_width, 0.0])
 
     nominal = np.concatenate([pxy, z_nom[:, None]], axis=-1)
     pelvis = place_pelvis(nominal, fwd, hip_off, ankle, fyaw, contact, body, fps, reach=reach)
 
-    # Trunk, head and arms.
+    # Trunk, head and arms: the thorax counter-rotates against the pelvis, flexes against its
+    # tilt and stays nearly upright while the pelvis rolls (the waist takes the difference).
     trunk_yaw = heading + gait.trunk_yaw * phase
-    lean = np.full(n, gait.lean)
+    trunk_pitch = gait.lean - gait.trunk_pitch * double * still
+    trunk_roll = -gait.trunk_roll * side_s * still
     if idle:
         trunk_yaw = heading + 0.05 * np.sin(2 * np.pi * t / 4.3)
-    R_trunk = _rz(trunk_yaw) @ _ry(lean)
+        trunk_pitch = gait.lean + 0.025 * np.sin(2 * np.pi * t / 3.3)
+        trunk_roll = 0.015 * np.sin(2 * np.pi * t / 4.7)
+    R_trunk = _rz(trunk_yaw) @ _ry(trunk_pitch) @ _rx(trunk_roll)
 
     def trunk_point(v: tuple[float, float, float]) -> np.ndarray:
         return pelvis + np.einsum("tij,j->ti", R_trunk, np.asarray(v))
@@ -443,6 +497,9 @@ def synthesize(name: str, kind: str, holds: list[list[Foothold]], duration: floa
     pos[:, KP["torso"]] = trunk_point((0.0, 0.0, body.torso_height))
     pos[:, KP["head"]] = trunk_point((0.03, 0.0, body.head_height))
     arm_phase = phase if not idle else 0.3 * np.sin(2 * np.pi * t / 3.7)
+    rate = np.gradient(_smooth(arm_phase, 0.05 * T, fps)) * fps
+    swing_rate = np.clip(rate / max(float(np.percentile(np.abs(rate), 95)), 1e-6), -1.5, 1.5)  # ~[-1, 1]
+    rotations = {"pelvis": R_pelvis, "torso": R_trunk}
     for side, sgn, prefix in ((0, 1.0, "left"), (1, -1.0, "right")):
         foot_rot = _rz(fyaw[:, side])
         pos[:, KP[f"{prefix}_ankle"]] = ankle[:, side]
@@ -459,23 +516,33 @@ def synthesize(name: str, kind: str, holds: list[list[Foothold]], duration: floa
         perp = fdir - (fdir * u).sum(-1, keepdims=True) * u
         perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
         pos[:, KP[f"{prefix}_knee"]] = hip + body.thigh * (cos_h[:, None] * u + sin_h[:, None] * perp)
-        # Arm: swing opposite to the same-side leg, elbow bent forward, slight abduction.
-        flex = -sgn * gait.arm_swing * arm_phase + 0.05
-        abd = sgn * 0.12
+        # Arm: swing opposite to the same-side leg; the elbow flexes with the shoulder; a little
+        # more abduction on the backswing; the hand trails the swing (wrist flexion, pronation).
+        swing = -sgn * arm_phase                                 # +1: this arm fully forward
+        flex = gait.arm_swing * swing + 0.05
+        elbow_f = gait.elbow + gait.elbow_swing * swing
+        abd = sgn * (gait.arm_abduction - gait.abduction_swing * swing)
+        wrist_f = -gait.wrist_swing * (-sgn * swing_rate)      # lags: extends while the arm swings forward
+        pron = sgn * gait.forearm_roll * swing
         shoulder = trunk_point((0.0, sgn * body.shoulder_half_width, body.shoulder_height))
-        R_arm = R_trunk @ _rx(np.full(n, abd))
+        R_arm = R_trunk @ _rx(abd)
         down = np.array([0.0, 0.0, -1.0])
         upper = np.einsum("tij,j->ti", R_arm @ _ry(-flex), down)
-        lower = np.einsum("tij,j->ti", R_arm @ _ry(-(flex + gait.elbow)), down)
+        lower = np.einsum("tij,j->ti", R_arm @ _ry(-(flex + elbow_f)), down)
         elbow = shoulder + body.upper_arm * upper
         wrist = elbow + body.forearm * lower
+        # Hand frame in the G1 convention (x along the hand, identity with the forearm pointing
+        # forward, thumb up: the G1 wrist's zero pose), flexed at the wrist, rolled about x.
+        R_hand = R_arm @ _ry(-(flex + elbow_f + wrist_f)) @ _ry(np.full(n, np.pi / 2)) @ _rx(pron)
         pos[:, KP[f"{prefix}_shoulder"]] = shoulder
         pos[:, KP[f"{prefix}_elbow"]] = elbow
         pos[:, KP[f"{prefix}_wrist"]] = wrist
-        pos[:, KP[f"{prefix}_hand"]] = wrist + body.hand * lower
+        pos[:, KP[f"{prefix}_hand"]] = wrist + body.hand * R_hand[:, :, 0]
+        rotations[f"{prefix}_wrist"] = R_hand
     present = np.ones(len(KEYPOINTS), dtype=bool)
     return KeypointClip(name=name, kind=kind, source=f"procedural:{name}", fps=fps, positions=pos, present=present,
-                        ground=ground, foot_rest_height={"ankle": body.ankle_height, "toe": body.toe_height})
+                        rotations=rotations, ground=ground,
+                        foot_rest_height={"ankle": body.ankle_height, "toe": body.toe_height})
 
 
 # ----------------------------------------------------------------------------- clip builders

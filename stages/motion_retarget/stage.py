@@ -1,4 +1,5 @@
-"""Stage entry point: sources -> retargeted clips -> motions.parquet, motions.mcap, quality.parquet, plots/."""
+"""Stage entry point: sources -> retargeted clips -> motions.parquet, motions.mcap, quality.parquet,
+joint_stats.parquet, plots/."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ from stages.motion_retarget.keypoints import KeypointClip
 from stages.motion_retarget.retarget import RetargetedClip, retarget_clip
 from stages.motion_retarget.sources import bvh_clips, find_bvh_files, procedural_clips
 
-OUTPUTS = ("motions.parquet", "motions.mcap", "quality.parquet", "plots")
+OUTPUTS = ("motions.parquet", "motions.mcap", "quality.parquet", "joint_stats.parquet", "plots")
 """What the stage writes under its output folder."""
 
 
@@ -37,6 +38,7 @@ def collect(cfg: RetargetConfig, ctx: StageContext) -> tuple[list[KeypointClip],
 
 def run(cfg: RetargetConfig, ctx: StageContext) -> None:
     """Retarget every source clip to the G1 and write the stage outputs into ``ctx.out_dir``."""
+    from stages.motion_retarget.dataset import joint_stats, plot_joint_stats, still_joints, write_joint_stats
     from stages.motion_retarget.plots import plot_clip
     from stages.motion_retarget.recording import write_mcap
     from stages.motion_retarget.tables import write_motions, write_quality
@@ -73,6 +75,11 @@ def run(cfg: RetargetConfig, ctx: StageContext) -> None:
         start += c.num_frames if c.kept else 0
     rows = write_motions(ctx.out("motions.parquet"), kept, [done.index(c) for c in kept], clip_table, hashes)
     write_quality(ctx.out("quality.parquet"), done)
+    stats = joint_stats(kept)
+    write_joint_stats(ctx.out("joint_stats.parquet"), stats)
+    still = still_joints(stats)
+    print(f"motion_retarget: joints the kept reference holds still (std < 0.02 rad): "
+          f"{', '.join(j.removesuffix('_joint') for j in still) or 'none'}", flush=True)
     if cfg.write_mcap:
         write_mcap(ctx.out("motions.mcap"), done)
     if cfg.write_plots:
@@ -80,6 +87,7 @@ def run(cfg: RetargetConfig, ctx: StageContext) -> None:
         plots.mkdir(parents=True, exist_ok=True)
         for c in track(done, "plots", len(done)):
             plot_clip(plots / f"{c.name}.png", c)
+        plot_joint_stats(plots / "joint_stats.png", stats)
     summary = {"clips": len(done), "kept": len(kept), "kept_s": kept_s, "rows": rows,
                "wall_s": time.perf_counter() - t_start}
     print("motion_retarget: " + json.dumps(summary), flush=True)
