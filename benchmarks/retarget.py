@@ -11,6 +11,8 @@ Writes artifacts/bench/retarget.json: ik_frames_per_s (target >= 2000), ik_frame
 ik_iterations_mean, fk_jacobian_us, ratio_ik_frame_to_fk_jacobian (how many FK + Jacobian
 costs one solved frame takes: the Python/numpy overhead over Pinocchio), plus
 clip_frames and pipeline_frames_per_s (the whole retarget_clip of that clip, for context).
+The same figures on real mocap (the CMU 131_02 walk fixture, cmu profile, 50 Hz) carry the
+prefix ``cmu_``; ``ratio_cmu_vs_procedural_ik`` compares the two in the same run.
 Each figure is the best of a few repeats (the machine is shared).
 Usage: python benchmarks/retarget.py [--seconds 20] [--repeats 3]
 """
@@ -36,8 +38,10 @@ sys.path.insert(0, str(ROOT))
 
 from stages.motion_retarget import procedural  # noqa: E402
 from stages.motion_retarget import retarget as rt  # noqa: E402
+from stages.motion_retarget.bvh import parse_bvh  # noqa: E402
 from stages.motion_retarget.config import RetargetConfig  # noqa: E402
 from stages.motion_retarget.ik import KeypointIK  # noqa: E402
+from stages.motion_retarget.skeletons import keypoints_from_bvh, load_profile  # noqa: E402
 
 
 def capture_ik_problem(clip, cfg):
@@ -72,17 +76,17 @@ def main() -> None:
 
     cfg = RetargetConfig()
     clip = procedural.walk_clip(1.0, args.seconds, cfg.procedural.fps)
-    solver, (tp, wp, tr, wr, q_init), out, pipeline_s = capture_ik_problem(clip, cfg)
-    T = tp.shape[0]
-
-    ik_s, iters = [], None
-    for _ in range(args.repeats):
-        t = time.perf_counter()
-        _, it, conv = solver.solve(tp, wp, tr, wr, q_init)
-        ik_s.append(time.perf_counter() - t)
-        iters = it
+    cmu = keypoints_from_bvh(parse_bvh(ROOT / "tests/fixtures/mocap/cmu_131_02.bvh"), load_profile("cmu"))
+    problems = {"": capture_ik_problem(clip, cfg), "cmu_": capture_ik_problem(cmu, cfg)}
+    timings = {k: [] for k in problems}
+    for _ in range(args.repeats):   # interleaved, so both see the same machine load
+        for k, (solver, (tp, wp, tr, wr, q_init), _, _) in problems.items():
+            t = time.perf_counter()
+            solver.solve(tp, wp, tr, wr, q_init)
+            timings[k].append(time.perf_counter() - t)
+    solver, (tp, wp, tr, wr, q_init), out, pipeline_s = problems[""]
     model, data = solver.model, solver.data
-    q = out.q[T // 2].copy()
+    q = out.q[out.num_frames // 2].copy()
     n = 20000
     fk_s = []
     for _ in range(args.repeats):
@@ -91,18 +95,17 @@ def main() -> None:
             pin.computeJointJacobians(model, data, q)
         fk_s.append((time.perf_counter() - t) / n)
 
-    ik_frame = min(ik_s) / T
     fk = min(fk_s)
-    res = {
-        "ik_frames_per_s": 1.0 / ik_frame,
-        "ik_frame_us": ik_frame * 1e6,
-        "ik_iterations_mean": float(np.mean(iters)),
-        "ik_converged_frac": float(np.mean(conv)),
-        "fk_jacobian_us": fk * 1e6,
-        "ratio_ik_frame_to_fk_jacobian": ik_frame / fk,
-        "clip_frames": float(T),
-        "pipeline_frames_per_s": T / pipeline_s,
-    }
+    res = {"fk_jacobian_us": fk * 1e6}
+    for k, (solver, (tp, wp, tr, wr, q_init), _, pipeline_s) in problems.items():
+        T = tp.shape[0]
+        _, it, conv = solver.solve(tp, wp, tr, wr, q_init)
+        ik_frame = min(timings[k]) / T
+        res |= {f"{k}ik_frames_per_s": 1.0 / ik_frame, f"{k}ik_frame_us": ik_frame * 1e6,
+                f"{k}ik_iterations_mean": float(np.mean(it)), f"{k}ik_converged_frac": float(np.mean(conv)),
+                f"{k}clip_frames": float(T), f"{k}pipeline_frames_per_s": T / pipeline_s}
+    res["ratio_ik_frame_to_fk_jacobian"] = res["ik_frame_us"] / res["fk_jacobian_us"]
+    res["ratio_cmu_vs_procedural_ik"] = res["cmu_ik_frames_per_s"] / res["ik_frames_per_s"]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(res, indent=2) + "\n")
     print(json.dumps(res, indent=2))
