@@ -76,11 +76,14 @@ def test_actuator_table_is_derived_and_matches_facts(model):
         assert abs(a.armature[i] - arm) <= 5e-5 * max(1, arm / 0.01), name
         assert abs(a.kp[i] - kp) <= 0.05 + 1e-9, (name, a.kp[i])
         assert abs(a.kd[i] - kd) <= 0.005 + 1e-9, (name, a.kd[i])
-        assert a.effort_limit[i] == effort, name
+        # torque limit: Unitree's URDF joint limit, never above the motor class' peak
+        assert a.effort_limit[i] == g1.URDF_EFFORT_LIMIT[i] <= effort, name
     i = a.index("left_knee_joint")
     assert a.motor[i] == "7520-22" and round(a.kp[i], 1) == 99.1 and round(a.kd[i], 2) == 6.31
     assert a.motor[a.index("waist_roll_joint")] == "2x5020" and a.motor[a.index("waist_yaw_joint")] == "7520-14"
     assert MOTORS["2x5020"].armature == pytest.approx(2 * MOTORS["5020"].armature)
+    for j in ("left_ankle_pitch_joint", "right_ankle_roll_joint", "waist_roll_joint", "waist_pitch_joint"):
+        assert a.effort_limit[a.index(j)] == 35.0, j      # the linkage joints: 35 N*m, not 2 x 25
     # The compiled model carries the same numbers.
     np.testing.assert_allclose(model.actuator_gainprm[:, 0], a.kp)
     np.testing.assert_allclose(model.actuator_biasprm[:, 1], -a.kp)

@@ -7,7 +7,14 @@ frequency ``NATURAL_FREQ`` and damping ratio ``DAMPING_RATIO``:
     Kp = armature * w^2,   Kd = 2 * zeta * armature * w,   action_scale = 0.25 * effort / Kp.
 
 Ankles and waist roll/pitch are driven through a linkage by two 5020 motors; as in
-mjlab they count as one joint with twice the armature and effort of a 5020.
+mjlab they count as one joint with twice the armature of a 5020.
+
+Torque limits are the joint limits of Unitree's own hardware description (the g1_description
+URDF, upstream unitreerobotics/unitree_ros, shipped by example-robot-data): 35 N*m for the
+linkage-driven ankle and waist roll/pitch joints, where mjlab's 2 x 25 N*m (two 5020 peaks)
+would let the simulated robot push 43% harder than the real joint may. Every other joint's
+URDF limit equals its motor's peak. The one table feeds the MuJoCo model (forcerange), the
+action scale, the ONNX metadata and the deploy bundle, so sim and robot use one number.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shared.g1.description import JOINT_NAMES
+from shared.g1.description import JOINT_NAMES, URDF_EFFORT_LIMIT
 
 NATURAL_FREQ: float = 2 * math.pi * 10.0
 """w (rad/s): 10 Hz closed-loop natural frequency."""
@@ -141,7 +148,10 @@ def build_actuator_table(joint_names: tuple[str, ...] = JOINT_NAMES) -> Actuator
     """Derive the table for ``joint_names`` from the motor classes."""
     motors = [motor_for_joint(n) for n in joint_names]
     kp = np.array([m.kp for m in motors])
-    effort = np.array([m.effort for m in motors])
+    effort = np.array([float(URDF_EFFORT_LIMIT[JOINT_NAMES.index(n)]) for n in joint_names])
+    over = [n for n, e, m in zip(joint_names, effort, motors, strict=True) if e > m.effort + 1e-9]
+    if over:
+        raise ValueError(f"URDF effort limit above the motor's peak torque for {', '.join(over)}")
     return ActuatorTable(
         joint_names=tuple(joint_names),
         motor=tuple(m.name for m in motors),

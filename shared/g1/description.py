@@ -37,7 +37,7 @@ JOINT_UPPER: np.ndarray = _frozen([URDF.joints[n].upper for n in JOINT_NAMES])
 JOINT_VELOCITY_LIMIT: np.ndarray = _frozen([URDF.joints[n].velocity for n in JOINT_NAMES])
 """[29] URDF velocity limits (rad/s)."""
 URDF_EFFORT_LIMIT: np.ndarray = _frozen([URDF.joints[n].effort for n in JOINT_NAMES])
-"""[29] URDF effort limits (N*m); the simulated ones are ``ACTUATORS.effort_limit`` (ankles/waist differ)."""
+"""[29] URDF effort limits (N*m): the joint torque limits everywhere (``ACTUATORS.effort_limit``)."""
 
 SOFT_LIMIT_FACTOR: float = 0.9
 """Soft joint limits keep this share of the range, centred on its middle."""

@@ -215,7 +215,7 @@ def _add_actuation(spec: mujoco.MjSpec) -> None:
         joint = spec.joint(name)
         effort = float(ACTUATORS.effort_limit[i])
         joint.armature = float(ACTUATORS.armature[i])
-        joint.actfrcrange = [-effort, effort]  # the URDF's (35 N*m on ankles/waist) would undercut the table
+        joint.actfrcrange = [-effort, effort]
         joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
         act = spec.add_actuator(name=name, target=name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=float(ACTUATORS.kp[i]), kv=float(ACTUATORS.kd[i]))

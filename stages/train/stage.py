@@ -75,6 +75,14 @@ def deploy_metadata(cfg: TrainConfig) -> dict:
     }
 
 
+def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: str) -> ParkourEnv:
+    """The training env of ``cfg`` on terrain_gen's heightfield and the selected tiles."""
+    env_cfg = to_dict(cfg.env)
+    env_cfg.update(seed=seed, device=device)
+    env_cfg["terrain"].update(heightfield=str(terrain), tiles=str(tiles))
+    return ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
+
+
 def run(cfg: TrainConfig, ctx: StageContext) -> None:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
@@ -84,10 +92,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
 
     tiles = ctx.out("train_tiles.parquet")
     n_tiles = select_tiles(ctx.dep(TILES), tiles, cfg.terrain_types, cfg.max_row)
-    env_cfg = to_dict(cfg.env)
-    env_cfg.update(seed=cfg.seed + rank, device=device)
-    env_cfg["terrain"].update(heightfield=str(ctx.dep(TERRAIN)), tiles=str(tiles))
-    env = ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
+    env = build_env(cfg, ctx.dep(TERRAIN), tiles, seed=cfg.seed + rank, device=device)
     print(f"train: {cfg.env.num_envs} envs on {n_tiles} tiles, actor {cfg.model.actor}, "
           f"{cfg.iterations} iterations x {cfg.num_steps_per_env} steps", flush=True)
 
