@@ -33,6 +33,22 @@ NOISE: dict[str, float] = {"base_ang_vel": 0.2, "projected_gravity": 0.05, "velo
 """Half-width of the uniform noise added to each part before scaling (FACTS §2)."""
 
 
+NORM_FLOOR: dict[str, float] = {"base_ang_vel": 0.2, "projected_gravity": 0.05, "velocity_command": 0.2,
+                                "joint_pos": 0.05, "joint_vel": 0.5, "last_action": 0.2}
+"""Least std (unscaled units: rad/s, 1, m/s or rad/s, rad, rad/s, 1) the policy's running normaliser
+divides by. A feature that hardly varied in training (a command held at 0, a joint the reference
+keeps still) must not be amplified ~100x when the robot's reading moves: the floors are about the
+sensor noise (FACTS §2) or a typical small command, not the training spread."""
+
+
+def normalizer_floor() -> list[float]:
+    """[96] ``NORM_FLOOR`` per feature of o_t, in the scaled units the normaliser sees."""
+    out: list[float] = []
+    for name, width in LAYOUT:
+        out += [NORM_FLOOR[name] * SCALES[name]] * width
+    return out
+
+
 def _slices() -> dict[str, slice]:
     out, start = {}, 0
     for name, width in LAYOUT:

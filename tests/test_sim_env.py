@@ -14,9 +14,9 @@ from rsl_rl.env import VecEnv
 from shared import amp_state as amp
 from shared import policy_obs as pobs
 from shared.config import ConfigError, build
-from shared.g1 import DEFAULT_JOINT_POS, JOINT_INDEX
+from shared.g1 import DEFAULT_BASE_HEIGHT, DEFAULT_JOINT_POS, JOINT_INDEX
 from shared.heightfield import Heightfield
-from shared.sim import EnvConfig, ParkourEnv, curriculum, rewards
+from shared.sim import EnvConfig, ParkourEnv, commands, curriculum, rewards
 from shared.sim.config import RewardConfig
 from shared.sim.state import MdpState
 from shared.sim.tiles import load_tiles
@@ -173,52 +173,92 @@ def test_each_env_spawns_on_its_own_tile() -> None:
 
 def _state(n: int = 3, **over) -> MdpState:
     z = lambda *s: torch.zeros(n, *s)  # noqa: E731
-    base = dict(base_pos=z(3), base_quat=torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1), base_lin_vel=z(3),
+    base = dict(base_pos=torch.tensor([[0.0, 0, DEFAULT_BASE_HEIGHT]]).repeat(n, 1),
+                base_quat=torch.tensor([[1.0, 0, 0, 0]]).repeat(n, 1), base_lin_vel=z(3),
                 base_ang_vel=z(3), projected_gravity=torch.tensor([[0.0, 0, -1]]).repeat(n, 1), joint_pos=z(29),
-                joint_pos_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29), action=z(29),
-                last_action=z(29), command=z(3), foot_contact=torch.zeros(n, 2, dtype=torch.bool),
-                foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_vel_xy=z(2, 2),
-                contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool))
+                joint_pos_rel=z(29), joint_pos_obs_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29),
+                action=z(29), last_action=z(29), command=z(3), foot_contact=torch.ones(n, 2, dtype=torch.bool),
+                foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_mode_time=z(2),
+                foot_vel_xy=z(2, 2), contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
+                moving=torch.ones(n, dtype=torch.bool))
     return MdpState(**(base | over))
 
 
 def test_sign_of_every_reward_term() -> None:
+    """Each term is active in a state made for it, with its sign, and silent in the quiet state."""
+    from shared.sim.rewards import ARM_JOINTS, HIP_DEVIATION_JOINTS, WAIST_JOINTS
+
     cfg = RewardConfig()
     n = 3
     extra = {"terminated": torch.zeros(n, dtype=torch.bool), "soft_lower": -torch.ones(29), "soft_upper": torch.ones(29),
              "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0}
-    on = {  # a state in which each term is active
-        "track_lin_vel": _state(command=torch.tensor([[0.5, 0, 0]]).repeat(n, 1),
-                                base_lin_vel=torch.tensor([[0.5, 0, 0]]).repeat(n, 1)),
-        "track_ang_vel": _state(),
-        "alive": _state(),
-        "feet_air_time": _state(foot_first_contact=torch.ones(n, 2, dtype=torch.bool),
-                                foot_air_time=torch.full((n, 2), 0.8)),
-        "feet_slide": _state(foot_contact=torch.ones(n, 2, dtype=torch.bool), foot_vel_xy=torch.ones(n, 2, 2)),
-        "flat_orientation": _state(projected_gravity=torch.tensor([[0.3, 0, -0.95]]).repeat(n, 1)),
-        "action_rate": _state(action=torch.ones(n, 29)),
-        "joint_limits": _state(joint_pos=torch.full((n, 29), 1.5)),
-        "torques": _state(torques=torch.full((n, 29), 10.0)),
-        "joint_acc": _state(joint_acc=torch.full((n, 29), 100.0)),
-        "undesired_contacts": _state(contact_force=torch.full((n, 31), 50.0)),
-        "stand_still": _state(joint_pos_rel=torch.full((n, 29), 0.2), standing=torch.ones(n, dtype=torch.bool)),
+    fell = extra | {"terminated": torch.ones(n, dtype=torch.bool)}
+    rows = lambda *v: torch.tensor([list(v)]).repeat(n, 1)  # noqa: E731
+
+    def dev(idx):
+        q = torch.zeros(n, 29)
+        q[:, idx] = 0.3
+        return q
+
+    single = torch.tensor([[True, False]]).repeat(n, 1)
+    on = {  # a state (and extras) in which each term is active
+        "track_lin_vel": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.5, 0, 0)), extra),
+        "track_ang_vel": (_state(), extra),
+        "alive": (_state(), extra),
+        "termination": (_state(), fell),
+        "feet_air_time": (_state(foot_contact=single, foot_mode_time=torch.full((n, 2), 0.3)), extra),
+        "feet_slide": (_state(foot_vel_xy=torch.ones(n, 2, 2)), extra),
+        "flat_orientation": (_state(projected_gravity=rows(0.3, 0, -0.95)), extra),
+        "lin_vel_z": (_state(base_lin_vel=rows(0, 0, 0.5)), extra),
+        "ang_vel_xy": (_state(base_ang_vel=rows(0.5, -0.5, 0)), extra),
+        "base_height": (_state(base_pos=rows(0, 0, 0.5)), extra),
+        "action_rate": (_state(action=torch.ones(n, 29)), extra),
+        "joint_limits": (_state(joint_pos=torch.full((n, 29), 1.5)), extra),
+        "torques": (_state(torques=torch.full((n, 29), 10.0)), extra),
+        "joint_acc": (_state(joint_acc=torch.full((n, 29), 100.0)), extra),
+        "undesired_contacts": (_state(contact_force=torch.full((n, 31), 50.0)), extra),
+        "stand_still": (_state(joint_pos_rel=torch.full((n, 29), 0.2), moving=torch.zeros(n, dtype=torch.bool)), extra),
+        "joint_deviation_hip": (_state(joint_pos_rel=dev(HIP_DEVIATION_JOINTS)), extra),
+        "joint_deviation_waist": (_state(joint_pos_rel=dev(WAIST_JOINTS)), extra),
+        "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
+    cfg = RewardConfig(alive=1.0)  # off by default; its sign is still tested
     positive = {"track_lin_vel", "track_ang_vel", "alive", "feet_air_time"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
-    for name, s in on.items():
-        _, parts = rewards.compute(s, cfg, extra, 0.02)
+    for name, (s, x) in on.items():
+        _, parts = rewards.compute(s, cfg, x, 0.02)
         value = parts[name]
         expected = 1.0 if name in positive else -1.0
         assert (torch.sign(value) == expected).all(), f"{name}: {value}"
-        # and the inactive state gives nothing for penalties
-        if name not in positive:
+        if name not in positive:  # and the quiet state gives nothing for penalties
             _, quiet = rewards.compute(_state(), cfg, extra, 0.02)
             assert torch.all(quiet[name] == 0), name
-    # a short step (air time below the threshold) is penalised, a dead env gets no alive bonus
-    short = _state(foot_first_contact=torch.ones(n, 2, dtype=torch.bool), foot_air_time=torch.full((n, 2), 0.2))
-    assert (rewards.compute(short, cfg, extra, 0.02)[1]["feet_air_time"] < 0).all()
-    dead = extra | {"terminated": torch.ones(n, dtype=torch.bool)}
-    assert (rewards.compute(_state(), cfg, dead, 0.02)[1]["alive"] == 0).all()
+    # the deviation terms read only their own joints
+    hip_only = _state(joint_pos_rel=dev(HIP_DEVIATION_JOINTS))
+    _, parts = rewards.compute(hip_only, cfg, extra, 0.02)
+    assert (parts["joint_deviation_waist"] == 0).all() and (parts["joint_deviation_arms"] == 0).all()
+    # air time: positive only, capped at the threshold, nothing in double stance or when told to stand
+    air = lambda t, **k: rewards.compute(_state(foot_contact=single, foot_mode_time=torch.full((n, 2), t), **k),  # noqa: E731
+                                         cfg, extra, 0.02)[1]["feet_air_time"]
+    assert (air(0.1) > 0).all() and torch.allclose(air(0.9), air(cfg.air_time_threshold))
+    assert (air(0.3, moving=torch.zeros(n, dtype=torch.bool)) == 0).all()
+    assert (rewards.compute(_state(foot_mode_time=torch.full((n, 2), 0.3)), cfg, extra, 0.02)[1]["feet_air_time"] == 0).all()
+    # the alive bonus is gone for a dead env; the termination penalty only for it
+    assert (rewards.compute(_state(), cfg, fell, 0.02)[1]["alive"] == 0).all()
+    assert (rewards.compute(_state(), cfg, extra, 0.02)[1]["termination"] == 0).all()
+
+
+def test_walking_beats_standing_under_a_move_command() -> None:
+    """Per step, tracking a 0.6 m/s command earns clearly more than standing still under it."""
+    cfg = RewardConfig()
+    n = 1
+    extra = {"terminated": torch.zeros(n, dtype=torch.bool), "soft_lower": -torch.ones(29), "soft_upper": torch.ones(29),
+             "undesired_bodies": torch.tensor([5]), "contact_threshold": 1.0}
+    cmd = torch.tensor([[0.6, 0.0, 0.0]])
+    stand, _ = rewards.compute(_state(n, command=cmd), cfg, extra, 0.02)
+    walk, _ = rewards.compute(_state(n, command=cmd, base_lin_vel=cmd.clone(), foot_contact=torch.tensor([[True, False]]),
+                                     foot_mode_time=torch.full((n, 2), 0.35)), cfg, extra, 0.02)
+    assert float(stand) < 0.5 * float(walk), (float(stand), float(walk))
 
 
 def test_nan_in_one_env_resets_only_that_env(tmp_path, monkeypatch) -> None:
@@ -503,3 +543,50 @@ def test_feet_contact_forces_carry_the_weight() -> None:
     total = s.contact_force[:, env.foot_ids].sum(-1)
     assert ((total > 0.5 * weight) & (total < 2.0 * weight)).all(), total
     assert (s.contact_force[:, env.terminal_ids] == 0).all()
+
+
+def test_encoder_offsets_shift_what_the_policy_reads_and_what_the_pd_holds() -> None:
+    """A calibration offset d: the policy reads q + d, and the PD target (true space) is default - d."""
+    env = make_env(4, randomization={"joint_offsets": True, "joint_offset_range": 0.1})
+    d = env.joint_offsets.clone()
+    assert (d.abs() > 0.01).any() and (d.abs() <= 0.1 + 1e-6).all()
+    q = env.backend.state("qpos")[:, 7:].float()
+    torch.testing.assert_close(env.backend.state("ctrl").float(), env.default_joint_pos - d)
+    frame = env.get_observations()["policy"].view(4, pobs.HISTORY, pobs.OBS_DIM)[:, -1]
+    read = frame[:, pobs.SLICES["joint_pos"]] / pobs.SCALES["joint_pos"]
+    torch.testing.assert_close(read, q + d - env.default_joint_pos, atol=1e-5, rtol=0)
+    # after a step, the PD target is the action's, in the encoders' frame: default + a * scale - d
+    a = torch.full((4, 29), 0.1)
+    env.step(a)
+    torch.testing.assert_close(env.backend.state("ctrl").float(), env.default_joint_pos + a * env.action_scale - d)
+
+
+def test_command_curriculum_widens_the_velocity_ranges() -> None:
+    from shared.sim.config import CommandConfig
+
+    cc = CommandConfig()
+    assert cc.ranges(0.0)["lin_vel_x"] == cc.initial_lin_vel_x and cc.ranges(1.0)["yaw_rate"] == cc.yaw_rate_range
+    good, bad = torch.full((8,), 0.9), torch.full((8,), 0.2)
+    assert commands.widen(0.0, good, cc) == pytest.approx(cc.curriculum_step)
+    assert commands.widen(0.0, bad, cc) == 0.0 and commands.widen(0.95, good, cc) == 1.0
+    assert commands.widen(0.3, torch.zeros(0), cc) == 0.3
+    g = torch.Generator().manual_seed(0)
+    for level in (0.0, 1.0):
+        r = cc.ranges(level)
+        v = commands.sample_velocity(2000, r, g, "cpu")
+        for i, k in enumerate(("lin_vel_x", "lin_vel_y", "yaw_rate")):
+            assert r[k][0] <= float(v[:, i].min()) and float(v[:, i].max()) <= r[k][1]
+    assert float(commands.sample_velocity(2000, cc.ranges(1.0), g, "cpu")[:, 0].min()) < 0  # backwards too
+    # in the env: velocity episodes command inside the current ranges, small commands are zeroed
+    env = make_env(16, commands={"velocity_fraction": 1.0, "standing_fraction": 0.0})
+    assert env.velocity_mode.all() and env.command_level == 0.0
+    lo, hi = cc.initial_lin_vel_x
+    moving = env.command.norm(dim=-1) >= cc.stand_threshold
+    assert ((env.command[moving, 0] >= lo - 1e-6) & (env.command[moving, 0] <= hi + 1e-6)).all()
+    assert (env.command[~moving] == 0).all()
+    # good tracking at the end of velocity episodes raises the level the env samples from
+    env.episode_tracking[:] = 0.9 * 100
+    env.episode_length_buf[:] = 100
+    ids = torch.arange(16)
+    env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
+    assert env.command_level == pytest.approx(cc.curriculum_step)

@@ -202,3 +202,30 @@ def test_onnx_export_matches_torch(cls, tmp_path):
     assert meta["robot"] == "g1" and meta["history_frames"] == "8" and meta["depth_shape"] == "1x18x32"
     assert meta["model_class"].endswith(cls.__name__)
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_normaliser_floor_bounds_the_gain_on_a_feature_constant_in_training():
+    """vy is 0 all through training: a deploy-time 0.3 m/s must read ~1.5 sigma, not ~30."""
+    from shared import policy_obs as pobs
+
+    torch.manual_seed(0)
+    obs = make_obs(256)
+    hist = obs["policy"].view(256, 8, 96)
+    vy = pobs.SLICES["velocity_command"].start + 1
+    hist[..., vy] = 0.0
+    model = TransformerActor(obs, GROUPS, "actor", 29)
+    model.train()
+    model.update_normalization(obs)
+    assert float(model.obs_normalizer.std[vy]) == 0.0
+    x = torch.zeros(1, 8, 96)
+    x[..., vy] = 0.3
+    out = model.normalize_history(x)[0, -1]
+    floor = pobs.NORM_FLOOR["velocity_command"] * pobs.SCALES["velocity_command"]
+    assert float(out[vy]) == pytest.approx(0.3 / floor, rel=1e-5)
+    assert float(out[vy]) < 2.0            # rsl-rl's (std + 0.01) would give 30
+    # a feature that did vary is normalised by its own std, unchanged by the floor
+    j = pobs.SLICES["joint_pos"].start
+    std = float(model.obs_normalizer.std[j])
+    assert std > pobs.NORM_FLOOR["joint_pos"]
+    x[..., j] = float(model.obs_normalizer.mean[j]) + std
+    assert float(model.normalize_history(x)[0, -1, j]) == pytest.approx(1.0, rel=1e-4)

@@ -17,12 +17,13 @@ from abc import ABC, abstractmethod
 
 import torch
 import torch.nn as nn
-from rsl_rl.modules import EmpiricalNormalization, HiddenState
+from rsl_rl.modules import HiddenState
 from rsl_rl.modules.distribution import Distribution
 from rsl_rl.utils import resolve_class, unpad_trajectories
 from tensordict import TensorDict
 
 from shared import amp_state, policy_obs
+from shared.models.normalization import FlooredNormalization
 
 DEFAULT_DISTRIBUTION = {"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "scalar"}
 """Gaussian with a learned state-independent std (rsl-rl's GaussianDistribution)."""
@@ -68,9 +69,8 @@ class PolicyModel(nn.Module, ABC):
 
         # One normaliser per frame feature, shared over the 8 frames: the frames have the same layout.
         self.obs_normalization = obs_normalization
-        self.obs_normalizer: nn.Module = (
-            EmpiricalNormalization(frame_dim) if obs_normalization else nn.Identity()
-        )
+        floor = policy_obs.normalizer_floor() if frame_dim == policy_obs.OBS_DIM else [0.01] * frame_dim
+        self.obs_normalizer: nn.Module = FlooredNormalization(floor) if obs_normalization else nn.Identity()
 
         dist_class, dist_cfg = resolve_class(distribution_cfg or DEFAULT_DISTRIBUTION)
         self.distribution: Distribution = dist_class(output_dim, **dist_cfg)

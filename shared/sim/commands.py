@@ -1,9 +1,11 @@
-"""Goal-directed velocity commands toward the tile's goals (FACTS §5).
+"""Velocity commands: goal-directed toward the tile's goals, or joystick-like (FACTS §5).
 
-v_cmd = position_gain x (goal - base) in the base yaw frame, forward speed clipped to a per-env
-limit drawn from ``lin_vel_x`` (resampled every 8-12 s), yaw rate = yaw_gain x heading error;
-a goal within ``goal_radius`` is reached and the next one (if any) becomes current. A share
-``standing_fraction`` of episodes gets a zero command throughout.
+Goal mode: v_cmd = position_gain x (goal - base) in the base yaw frame, forward speed clipped to
+a per-env limit drawn from ``lin_vel_x`` (resampled every 8-12 s), yaw rate = yaw_gain x heading
+error; a goal within ``goal_radius`` is reached and the next one (if any) becomes current.
+Velocity mode: (vx, vy, yaw rate) drawn uniformly from the ranges of the command curriculum's
+level, resampled every 8-12 s. A share ``standing_fraction`` of episodes gets a zero command
+throughout, and any command below ``stand_threshold`` is zeroed (a stand command).
 """
 
 from __future__ import annotations
@@ -47,3 +49,23 @@ def advance_goals(base_xy: torch.Tensor, goals: torch.Tensor, goal_index: torch.
     index = torch.where(near, (goal_index + 1).clamp(max=num_goals - 1), goal_index)
     done = near & (goal_index == num_goals - 1)
     return index, done
+
+
+def sample_velocity(n: int, ranges: dict[str, tuple[float, float]], generator: torch.Generator,
+                    device) -> torch.Tensor:
+    """[n, 3] (vx, vy, yaw rate) drawn uniformly from ``ranges`` (``CommandConfig.ranges``)."""
+    lo = torch.tensor([ranges["lin_vel_x"][0], ranges["lin_vel_y"][0], ranges["yaw_rate"][0]], device=device)
+    hi = torch.tensor([ranges["lin_vel_x"][1], ranges["lin_vel_y"][1], ranges["yaw_rate"][1]], device=device)
+    return lo + (hi - lo) * torch.rand(n, 3, generator=generator, device=device)
+
+
+def zero_small(command: torch.Tensor, threshold: float) -> torch.Tensor:
+    """Commands [N, 3] whose norm is below ``threshold`` set to zero (a stand command)."""
+    return torch.where((command.norm(dim=-1) < threshold)[:, None], torch.zeros_like(command), command)
+
+
+def widen(level: float, tracking: torch.Tensor, cfg: CommandConfig) -> float:
+    """Next curriculum level: one step up when the ending velocity episodes' mean tracking [n] is good enough."""
+    if not cfg.curriculum or tracking.numel() == 0:
+        return level
+    return min(1.0, level + cfg.curriculum_step) if float(tracking.mean()) > cfg.curriculum_threshold else level

@@ -59,57 +59,114 @@ class TerrainConfig:
 
 @dataclass
 class CommandConfig:
-    """Goal-directed velocity commands (FACTS §5)."""
+    """Velocity commands: joystick-like velocity episodes and goal-directed ones (FACTS §5).
+
+    Each episode draws its mode: with probability ``velocity_fraction`` a *velocity* episode
+    (vx, vy and yaw rate drawn uniformly from the current ranges, resampled every
+    ``resample_s``, as a joystick gives them), otherwise a *goal* episode (steer to the tile's
+    goals, forward speed limit from ``lin_vel_x``). The command curriculum widens the velocity
+    ranges from ``initial_*`` to the full ``*_range`` as the velocity episodes' tracking improves.
+    """
 
     position_gain: float = 2.0
-    """Commanded velocity = gain x position error to the current goal (base frame)."""
+    """Goal mode: commanded velocity = gain x position error to the current goal (base frame)."""
     lin_vel_x: tuple[float, float] = (0.45, 0.8)
-    """Range of the per-env forward speed limit (m/s), resampled with the command."""
+    """Goal mode: range of the per-env forward speed limit (m/s), resampled with the command."""
     lin_vel_y_max: float = 0.0
-    """Lateral speed limit (m/s); 0 steers by yaw alone, as the parkour config does."""
+    """Goal mode: lateral speed limit (m/s); 0 steers by yaw alone, as the parkour config does."""
     yaw_gain: float = 1.0
-    """Yaw-rate command = gain x heading error to the goal."""
+    """Goal mode: yaw-rate command = gain x heading error to the goal."""
     yaw_rate_max: float = 1.0
-    """Yaw-rate limit (rad/s)."""
+    """Goal mode: yaw-rate limit (rad/s)."""
+    velocity_fraction: float = 0.5
+    """Share of episodes (drawn per episode) in velocity mode; the rest are goal-directed."""
+    lin_vel_x_range: tuple[float, float] = (-0.5, 1.0)
+    """Velocity mode: full forward speed range (m/s)."""
+    lin_vel_y_range: tuple[float, float] = (-0.3, 0.3)
+    """Velocity mode: full lateral speed range (m/s)."""
+    yaw_rate_range: tuple[float, float] = (-1.0, 1.0)
+    """Velocity mode: full yaw-rate range (rad/s)."""
+    initial_lin_vel_x: tuple[float, float] = (0.3, 0.7)
+    """Velocity mode: forward range at curriculum level 0 (about the reference walks' G1 speeds)."""
+    initial_lin_vel_y: tuple[float, float] = (-0.1, 0.1)
+    """Velocity mode: lateral range at curriculum level 0."""
+    initial_yaw_rate: tuple[float, float] = (-0.3, 0.3)
+    """Velocity mode: yaw-rate range at curriculum level 0."""
+    curriculum: bool = True
+    """Widen the velocity ranges as tracking improves (else the full ranges from the start)."""
+    curriculum_step: float = 0.1
+    """Level added (of 1) each time the velocity episodes ending in a step track well enough."""
+    curriculum_threshold: float = 0.6
+    """Mean linear tracking score exp(-|v_cmd - v|^2/std^2) of ending velocity episodes that widens the ranges."""
     resample_s: tuple[float, float] = (8.0, 12.0)
-    """Interval (s) between speed-limit resamples."""
+    """Interval (s) between command (velocity mode) or speed-limit (goal mode) resamples."""
     standing_fraction: float = 0.05
     """Share of envs (drawn per episode) that get a zero command for the whole episode."""
     goal_radius: float = 0.4
     """A goal counts as reached within this distance (m) (FACTS §4)."""
     stand_threshold: float = 0.1
-    """Commands below this norm count as standing (stand-still reward, air-time gating)."""
+    """Commands below this norm are zeroed and count as standing (stand-still on, air time off)."""
 
     def __post_init__(self) -> None:
-        _range(self.lin_vel_x, "lin_vel_x")
-        _range(self.resample_s, "resample_s")
+        for k in ("lin_vel_x", "resample_s", "lin_vel_x_range", "lin_vel_y_range", "yaw_rate_range",
+                  "initial_lin_vel_x", "initial_lin_vel_y", "initial_yaw_rate"):
+            _range(getattr(self, k), k)
+        for init, full in (("initial_lin_vel_x", "lin_vel_x_range"), ("initial_lin_vel_y", "lin_vel_y_range"),
+                           ("initial_yaw_rate", "yaw_rate_range")):
+            lo, hi = getattr(self, init)
+            flo, fhi = getattr(self, full)
+            require(flo <= lo and hi <= fhi, init, f"{[lo, hi]} must lie inside {full} {[flo, fhi]}")
         require(self.resample_s[0] > 0, "resample_s", "must be > 0")
-        require(0.0 <= self.standing_fraction <= 1.0, "standing_fraction",
-                f"must be in [0, 1], got {self.standing_fraction}")
+        for k in ("standing_fraction", "velocity_fraction"):
+            require(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
+        require(0 < self.curriculum_step <= 1, "curriculum_step", "must be in (0, 1]")
+        require(0 < self.curriculum_threshold < 1, "curriculum_threshold", "must be in (0, 1)")
         require(self.goal_radius > 0, "goal_radius", f"must be > 0, got {self.goal_radius}")
         require(self.position_gain > 0, "position_gain", f"must be > 0, got {self.position_gain}")
+        require(self.stand_threshold >= 0, "stand_threshold", "must be >= 0")
+
+    def ranges(self, level: float) -> dict[str, tuple[float, float]]:
+        """Velocity-mode ranges at curriculum ``level`` in [0, 1] (linear from initial to full)."""
+        out = {}
+        for key, init, full in (("lin_vel_x", self.initial_lin_vel_x, self.lin_vel_x_range),
+                                ("lin_vel_y", self.initial_lin_vel_y, self.lin_vel_y_range),
+                                ("yaw_rate", self.initial_yaw_rate, self.yaw_rate_range)):
+            out[key] = (init[0] + level * (full[0] - init[0]), init[1] + level * (full[1] - init[1]))
+        return out
 
 
 @dataclass
 class RewardConfig:
-    """Weight of each reward term (FACTS §5); a weight of 0 switches the term off.
+    """Weight of each reward term; a weight of 0 switches the term off.
 
-    Each term's value is multiplied by its weight and by the control step (0.02 s),
-    as Isaac Lab / mjlab do, so weights are per second.
+    Each term's value is multiplied by its weight and by the control step (0.02 s), as Isaac Lab
+    and mjlab do, so weights are per second. The defaults follow the public G1 velocity tasks
+    (FACTS §5b: Isaac Lab's G1 rough task, unitree_rl_gym's G1, mjlab): linear tracking dominates
+    (standing still must not earn most of the reward), a fall costs a termination penalty instead
+    of a large alive bonus paying for standing, and steps are rewarded only while a move is commanded.
     """
 
     track_lin_vel: float = 2.0
     """exp(-|v_cmd_xy - v_xy|^2 / std^2)."""
-    track_ang_vel: float = 2.0
+    track_ang_vel: float = 0.5
     """exp(-(w_cmd_z - w_z)^2 / std^2)."""
-    alive: float = 3.0
+    alive: float = 0.0
     """1 per step while not terminated."""
+    termination: float = -200.0
+    """1 on the step an episode terminates (a fall; not a time-out)."""
     feet_air_time: float = 0.5
-    """sum over touch-downs of (air time - threshold), while moving."""
-    feet_slide: float = -0.4
+    """Biped air time, positive only: in single stance, the shorter of the feet's current air or
+    contact times, capped at the threshold, while a move is commanded."""
+    feet_slide: float = -0.1
     """sum of foot xy speed while in contact."""
-    flat_orientation: float = -3.0
+    flat_orientation: float = -1.0
     """|projected gravity xy|^2."""
+    lin_vel_z: float = -2.0
+    """Base vertical speed squared."""
+    ang_vel_xy: float = -0.05
+    """Base roll and pitch rate squared."""
+    base_height: float = -10.0
+    """(base height above the terrain - base_height_target)^2."""
     action_rate: float = -0.005
     """|a_t - a_{t-1}|^2."""
     joint_limits: float = -1.0
@@ -121,20 +178,32 @@ class RewardConfig:
     undesired_contacts: float = -1.0
     """Number of non-foot bodies touching the terrain."""
     stand_still: float = -0.3
-    """|q - q_default|_1 while the command is zero."""
+    """|q - q_default|_1 while the command is below the stand threshold."""
+    joint_deviation_hip: float = -0.1
+    """|q - q_default|_1 of the hip yaw and roll joints."""
+    joint_deviation_waist: float = -0.1
+    """|q - q_default|_1 of the waist joints."""
+    joint_deviation_arms: float = -0.05
+    """|q - q_default|_1 of the shoulder, elbow and wrist joints (light: the style reward swings them)."""
     tracking_std: float = 0.5
     """std of both exp tracking kernels."""
-    air_time_threshold: float = 0.5
-    """Air time (s) above which a step is rewarded."""
+    air_time_threshold: float = 0.4
+    """Cap (s) of the biped air-time term (a normal G1 swing lasts 0.3-0.4 s)."""
+    base_height_target: float | None = None
+    """Target base height above the terrain (m); None: the G1's default stance height."""
 
     def __post_init__(self) -> None:
         require(self.tracking_std > 0, "tracking_std", f"must be > 0, got {self.tracking_std}")
+        require(self.air_time_threshold > 0, "air_time_threshold", "must be > 0")
+        require(self.base_height_target is None or self.base_height_target > 0, "base_height_target", "must be > 0")
 
     def weights(self) -> dict[str, float]:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
-            "track_lin_vel", "track_ang_vel", "alive", "feet_air_time", "feet_slide", "flat_orientation",
-            "action_rate", "joint_limits", "torques", "joint_acc", "undesired_contacts", "stand_still")}
+            "track_lin_vel", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_slide",
+            "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
+            "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",
+            "joint_deviation_arms")}
 
 
 @dataclass
@@ -300,7 +369,8 @@ class RandomizationConfig:
     kd_range: tuple[float, float] = (0.9, 1.1)
     """Kd multiplier."""
     joint_offsets: bool = True
-    """Calibration error: a per-joint offset between the commanded and the true zero."""
+    """Encoder calibration error: the encoders read q + offset (per joint, per episode); the policy sees that
+    reading and the PD acts on it, as on the robot."""
     joint_offset_range: float = 0.15
     """Half-width (rad) of the offset (FACTS §5)."""
     pushes: bool = True

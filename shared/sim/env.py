@@ -146,8 +146,16 @@ class ParkourEnv(VecEnv):
         self.delay = z(dtype=torch.long)
         self.push_timer = z()
         self.command = z(3)
+        self.velocity_command = z(3)
+        """[N, 3] the velocity-mode command (base frame), kept between resamples."""
         self.speed_limit, self.resample_timer = z(), z()
         self.standing = z(dtype=torch.bool)
+        self.velocity_mode = z(dtype=torch.bool)
+        """[N] bool: this episode follows joystick-like velocity commands (else the tile's goals)."""
+        self.command_level = 0.0 if cfg.commands.curriculum else 1.0
+        """Command curriculum level in [0, 1] (velocity-mode ranges, ``CommandConfig.ranges``)."""
+        self.episode_tracking = z()
+        """[N] sum over this episode of the linear tracking score (for the command curriculum)."""
         self.goal_index = z(dtype=torch.long)
         self.goal_reached = z(dtype=torch.bool)
         """[N] the final goal of the episode has been reached."""
@@ -161,6 +169,7 @@ class ParkourEnv(VecEnv):
         self.spawn_xy = z(2)
         self.commanded_distance = z()
         self.air_time = z(2)
+        self.contact_time = z(2)
         self.prev_base_xy, self.prev_foot_xy = z(2), z(2, 2)
         self.reward_sums: dict[str, torch.Tensor] = {}
         self.unstable_total = 0
@@ -197,15 +206,19 @@ class ParkourEnv(VecEnv):
         return MdpState(
             base_pos=qpos[:, :3], base_quat=quat, base_lin_vel=quat_rotate_inverse(quat, qvel[:, :3]),
             base_ang_vel=qvel[:, 3:6], projected_gravity=quat_rotate_inverse(quat, down), joint_pos=q,
-            joint_pos_rel=q - self.default_joint_pos, joint_vel=qvel[:, 6:],
+            joint_pos_rel=q - self.default_joint_pos, joint_pos_obs_rel=q + self.joint_offsets - self.default_joint_pos,
+            joint_vel=qvel[:, 6:],
             joint_acc=torch.nan_to_num(b.derived("qacc")[:, 6:].float()),
             torques=torch.nan_to_num(b.derived("actuator_force").float()), action=self.actions,
             last_action=self.last_actions, command=self.command,
             foot_contact=force[:, self.foot_ids] > self.cfg.terminations.contact_force_threshold,
             foot_first_contact=torch.zeros(len(q), 2, dtype=torch.bool, device=self.device),
             foot_air_time=torch.zeros(len(q), 2, device=self.device),
+            foot_mode_time=torch.where(force[:, self.foot_ids] > self.cfg.terminations.contact_force_threshold,
+                                       self.contact_time, self.air_time),
             foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt, contact_force=torch.nan_to_num(force),
-            terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing)
+            terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing,
+            moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)
 
     def _foot_xy(self) -> torch.Tensor:
         return self.backend.derived("xpos")[:, self.foot_ids, :2].float()
@@ -238,7 +251,9 @@ class ParkourEnv(VecEnv):
         a = torch.nan_to_num(actions.to(dev, torch.float32)).clamp(-cfg.action_clip, cfg.action_clip)
         self.last_actions = self.actions
         self.actions = a
-        target = self.default_joint_pos + self.joint_offsets + a * self.action_scale
+        # Encoder calibration offsets: the robot's PD acts on the angle it reads (true + offset), so
+        # the target in true joint space is the commanded one minus the offset.
+        target = self.default_joint_pos - self.joint_offsets + a * self.action_scale
         rc = cfg.randomization
         if rc.actuator_delay and rc.actuator_delay_steps[1] > 0:
             sched = randomization.ctrl_schedule(self.targets, target, self.delay, self.decimation).double()
@@ -261,15 +276,18 @@ class ParkourEnv(VecEnv):
         self.air_time += self.dt
         s.foot_air_time = torch.where(first, self.air_time, torch.zeros_like(self.air_time))
         self.air_time = torch.where(s.foot_contact, torch.zeros_like(self.air_time), self.air_time)
+        self.contact_time = torch.where(s.foot_contact, self.contact_time + self.dt, torch.zeros_like(self.contact_time))
+        s.foot_mode_time = torch.where(s.foot_contact, self.contact_time, self.air_time)
 
         # terminations
         tc = cfg.terminations
         terminated = terminations.bad_orientation(s.projected_gravity, tc.max_tilt)
         terminated |= terminations.base_too_low(s.base_pos[:, 2], s.terrain_height, tc.min_base_height)
-        terminated |= terminations.out_of_bounds(self.hmap.inside(s.base_pos[:, :2], cfg.terrain.border_margin))
         if tc.torso_contact:
             terminated |= terminations.torso_contact(s.contact_force[:, self.terminal_ids], tc.contact_force_threshold)
-        time_out = terminations.timeout(self.episode_length_buf, self.max_episode_length) & ~terminated
+        # Leaving the map is no failure of the policy (a velocity episode may walk 20 m): a truncation.
+        outside = terminations.out_of_bounds(self.hmap.inside(s.base_pos[:, :2], cfg.terrain.border_margin))
+        time_out = (terminations.timeout(self.episode_length_buf, self.max_episode_length) | outside) & ~terminated
         terminated &= ~unstable
 
         # rewards with the command the policy acted on
@@ -288,6 +306,7 @@ class ParkourEnv(VecEnv):
         near = (goal_xy - base_xy).norm(dim=-1) < cfg.commands.goal_radius
         track = rewards.track_lin_vel(s.command[:, :2], s.base_lin_vel[:, :2], cfg.rewards.tracking_std)
         self.metrics.accumulate(near, track, (base_xy - self.prev_base_xy).norm(dim=-1))
+        self.episode_tracking += track
         self.commanded_distance += s.command[:, :2].norm(dim=-1) * self.dt
         self.prev_base_xy = base_xy
         self.prev_foot_xy = self._foot_xy()
@@ -300,7 +319,8 @@ class ParkourEnv(VecEnv):
         dones = terminated | time_out | unstable
         ids = dones.nonzero(as_tuple=False).flatten()
         log = {"/env/unstable_resets": float(unstable.sum()), "/env/terminated": float(terminated.float().mean()),
-               "/curriculum/mean_level": float(self.level.float().mean())}
+               "/curriculum/mean_level": float(self.level.float().mean()),
+               "/curriculum/command_level": self.command_level}
         if len(ids):
             self.unstable_total += int(unstable.sum())
             log |= self._episode_log(ids, terminated, time_out)
@@ -342,11 +362,20 @@ class ParkourEnv(VecEnv):
         due = (self.resample_timer <= 0).nonzero(as_tuple=False).flatten()
         if len(due):
             self.speed_limit[due] = commands.sample_speed_limit(len(due), cc, self.generator, dev)
+            self.velocity_command[due] = commands.sample_velocity(len(due), cc.ranges(self.command_level),
+                                                                  self.generator, dev)
             self.resample_timer[due] = commands.sample_resample_time(len(due), cc, self.generator, dev)
         goal_xy = self.tiles.goals[self.tile, self.goal_index.clamp(max=self.tiles.goals.shape[1] - 1), :2]
-        cmd = commands.goal_command(base_xy, base_yaw, goal_xy, self.speed_limit, cc)
-        stop = self.standing | self.goal_reached
-        self.command = torch.where(stop[:, None], torch.zeros_like(cmd), cmd)
+        self.command = self._command(commands.goal_command(base_xy, base_yaw, goal_xy, self.speed_limit, cc),
+                                     torch.arange(self.num_envs, device=dev))
+
+    def _command(self, goal_cmd: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+        """[len(ids), 3] the command of envs ``ids`` from their goal command, mode and standing flag."""
+        vel = self.velocity_mode[ids]
+        cmd = torch.where(vel[:, None], self.velocity_command[ids], goal_cmd)
+        stop = self.standing[ids] | (self.goal_reached[ids] & ~vel)
+        cmd = torch.where(stop[:, None], torch.zeros_like(cmd), cmd)
+        return commands.zero_small(cmd, self.cfg.commands.stand_threshold)
 
     def _push(self) -> None:
         rc = self.cfg.randomization
@@ -368,6 +397,11 @@ class ParkourEnv(VecEnv):
             v[ids] = 0
         success = self.goal_reached[ids] & ~terminated[ids]
         type_id = self.tiles.type_id[self.tile[ids]]
+        vel = ids[self.velocity_mode[ids] & ~self.standing[ids]]
+        if len(vel):
+            steps = self.episode_length_buf[vel].float().clamp(min=1)
+            self.command_level = commands.widen(self.command_level, self.episode_tracking[vel] / steps,
+                                                self.cfg.commands)
         values = self.metrics.finish(ids, type_id, self.level[ids], success)
         for k in METRICS:
             log[f"/metrics/{k}"] = float(values[k].mean())
@@ -433,7 +467,7 @@ class ParkourEnv(VecEnv):
             randomization.joint_offsets(self.joint_offsets, ids, rc, g)
         if rc.actuator_delay:
             randomization.actuator_delay(self.delay, ids, rc, g)
-        target = self.default_joint_pos + self.joint_offsets[ids]
+        target = self.default_joint_pos - self.joint_offsets[ids]  # the encoders read the default pose
         ctrl[ids] = target.to(ctrl.dtype)
         self.targets[ids] = target
         b.forward(ids)
@@ -446,19 +480,22 @@ class ParkourEnv(VecEnv):
         self.prev_base_xy[ids] = xy
         self.prev_foot_xy[ids] = self._foot_xy()[ids]
         self.air_time[ids] = 0
+        self.contact_time[ids] = 0
+        self.episode_tracking[ids] = 0
         self.commanded_distance[ids] = 0
         self.goal_index[ids] = 0
         self.goal_reached[ids] = False
         cc = cfg.commands
         self.standing[ids] = torch.rand(k, generator=g, device=dev) < cc.standing_fraction
+        self.velocity_mode[ids] = torch.rand(k, generator=g, device=dev) < cc.velocity_fraction
+        self.velocity_command[ids] = commands.sample_velocity(k, cc.ranges(self.command_level), g, dev)
         self.speed_limit[ids] = commands.sample_speed_limit(k, cc, g, dev)
         self.resample_timer[ids] = commands.sample_resample_time(k, cc, g, dev)
         self.push_timer[ids] = randomization.push_interval(k, rc, g, dev)
         if self.depth_camera is not None:
             self.depth_camera.reset(ids)
         goal = self.tiles.goals[tile, 0, :2]
-        cmd = commands.goal_command(xy, yaw, goal, self.speed_limit[ids], cc)
-        self.command[ids] = torch.where(self.standing[ids, None], torch.zeros_like(cmd), cmd)
+        self.command[ids] = self._command(commands.goal_command(xy, yaw, goal, self.speed_limit[ids], cc), ids)
 
     # ------------------------------------------------------------------ helpers for tests and tools
     def inject_nan(self, env_id: int) -> None:

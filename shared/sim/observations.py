@@ -15,7 +15,7 @@ from shared.sim.state import MdpState
 def policy_parts(s: MdpState) -> dict[str, torch.Tensor]:
     """Raw (unscaled, noise-free) parts of o_t by name, as in ``policy_obs.LAYOUT``."""
     return {"base_ang_vel": s.base_ang_vel, "projected_gravity": s.projected_gravity,
-            "velocity_command": s.command, "joint_pos": s.joint_pos_rel, "joint_vel": s.joint_vel,
+            "velocity_command": s.command, "joint_pos": s.joint_pos_obs_rel, "joint_vel": s.joint_vel,
             "last_action": s.action}
 
 

@@ -1,4 +1,4 @@
-"""Reward terms (FACTS §5): each a small plain function of batched tensors returning [N].
+"""Reward terms (FACTS §5, §5b): each a small plain function of batched tensors returning [N].
 
 ``TERMS`` maps each config weight name to its function applied to an ``MdpState``; the env
 sums weight x value x control dt over the terms with a non-zero weight.
@@ -6,12 +6,26 @@ sums weight x value x control dt over the terms with a non-zero weight.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable
 
 import torch
 
+from shared.g1 import DEFAULT_BASE_HEIGHT, JOINT_NAMES
 from shared.sim.config import RewardConfig
 from shared.sim.state import MdpState
+
+
+def _joints(pattern: str) -> torch.Tensor:
+    return torch.tensor([i for i, n in enumerate(JOINT_NAMES) if re.fullmatch(pattern, n)])
+
+
+HIP_DEVIATION_JOINTS = _joints(r"(left|right)_hip_(yaw|roll)_joint")
+"""Indices of the hip yaw and roll joints (the joint_deviation_hip term)."""
+WAIST_JOINTS = _joints(r"waist_(yaw|roll|pitch)_joint")
+"""Indices of the waist joints."""
+ARM_JOINTS = _joints(r"(left|right)_(shoulder_(pitch|roll|yaw)|elbow|wrist_(roll|pitch|yaw))_joint")
+"""Indices of the arm joints."""
 
 
 def track_lin_vel(cmd_xy: torch.Tensor, vel_xy: torch.Tensor, std: float) -> torch.Tensor:
@@ -29,10 +43,17 @@ def alive(terminated: torch.Tensor) -> torch.Tensor:
     return (~terminated).float()
 
 
-def feet_air_time(first_contact: torch.Tensor, air_time: torch.Tensor, moving: torch.Tensor,
+def termination(terminated: torch.Tensor) -> torch.Tensor:
+    """1 on the step an env terminates (a fall; time-outs are not terminations)."""
+    return terminated.float()
+
+
+def feet_air_time(foot_contact: torch.Tensor, mode_time: torch.Tensor, moving: torch.Tensor,
                   threshold: float) -> torch.Tensor:
-    """Sum over feet touching down of (air time - threshold), only while commanded to move."""
-    return ((air_time - threshold) * first_contact.float()).sum(-1) * moving.float()
+    """In single stance, the shorter of the feet's current air/contact times (capped), while moving; >= 0."""
+    single = foot_contact.sum(-1) == 1
+    t = torch.where(single[:, None], mode_time, torch.zeros_like(mode_time)).amin(-1)
+    return t.clamp(max=threshold) * (single & moving).float()
 
 
 def feet_slide(contact: torch.Tensor, foot_vel_xy: torch.Tensor) -> torch.Tensor:
@@ -43,6 +64,26 @@ def feet_slide(contact: torch.Tensor, foot_vel_xy: torch.Tensor) -> torch.Tensor
 def flat_orientation(projected_gravity: torch.Tensor) -> torch.Tensor:
     """Squared xy of the gravity direction in the base frame (0 when upright)."""
     return (projected_gravity[:, :2] ** 2).sum(-1)
+
+
+def lin_vel_z(base_lin_vel: torch.Tensor) -> torch.Tensor:
+    """Squared vertical base speed."""
+    return base_lin_vel[:, 2] ** 2
+
+
+def ang_vel_xy(base_ang_vel: torch.Tensor) -> torch.Tensor:
+    """Squared roll and pitch rates."""
+    return (base_ang_vel[:, :2] ** 2).sum(-1)
+
+
+def base_height(base_z: torch.Tensor, terrain_z: torch.Tensor, target: float) -> torch.Tensor:
+    """Squared error of the base height above the terrain from ``target``."""
+    return (base_z - terrain_z - target) ** 2
+
+
+def joint_deviation(q_rel: torch.Tensor, joints: torch.Tensor) -> torch.Tensor:
+    """|q - q_default|_1 over ``joints``."""
+    return q_rel[:, joints.to(q_rel.device)].abs().sum(-1)
 
 
 def action_rate(action: torch.Tensor, last_action: torch.Tensor) -> torch.Tensor:
@@ -70,9 +111,9 @@ def undesired_contacts(force: torch.Tensor, threshold: float) -> torch.Tensor:
     return (force > threshold).float().sum(-1)
 
 
-def stand_still(q_rel: torch.Tensor, standing: torch.Tensor) -> torch.Tensor:
-    """|q - q_default|_1 while the command is to stand."""
-    return q_rel.abs().sum(-1) * standing.float()
+def stand_still(q_rel: torch.Tensor, moving: torch.Tensor) -> torch.Tensor:
+    """|q - q_default|_1 while the command is below the stand threshold."""
+    return q_rel.abs().sum(-1) * (~moving).float()
 
 
 RewardTerm = Callable[[MdpState, RewardConfig, dict], torch.Tensor]
@@ -81,17 +122,24 @@ TERMS: dict[str, RewardTerm] = {
     "track_lin_vel": lambda s, c, x: track_lin_vel(s.command[:, :2], s.base_lin_vel[:, :2], c.tracking_std),
     "track_ang_vel": lambda s, c, x: track_ang_vel(s.command[:, 2], s.base_ang_vel[:, 2], c.tracking_std),
     "alive": lambda s, c, x: alive(x["terminated"]),
-    "feet_air_time": lambda s, c, x: feet_air_time(s.foot_first_contact, s.foot_air_time, ~s.standing,
-                                                   c.air_time_threshold),
+    "termination": lambda s, c, x: termination(x["terminated"]),
+    "feet_air_time": lambda s, c, x: feet_air_time(s.foot_contact, s.foot_mode_time, s.moving, c.air_time_threshold),
     "feet_slide": lambda s, c, x: feet_slide(s.foot_contact, s.foot_vel_xy),
     "flat_orientation": lambda s, c, x: flat_orientation(s.projected_gravity),
+    "lin_vel_z": lambda s, c, x: lin_vel_z(s.base_lin_vel),
+    "ang_vel_xy": lambda s, c, x: ang_vel_xy(s.base_ang_vel),
+    "base_height": lambda s, c, x: base_height(s.base_pos[:, 2], s.terrain_height, DEFAULT_BASE_HEIGHT
+                                               if c.base_height_target is None else c.base_height_target),
     "action_rate": lambda s, c, x: action_rate(s.action, s.last_action),
     "joint_limits": lambda s, c, x: joint_limits(s.joint_pos, x["soft_lower"], x["soft_upper"]),
     "torques": lambda s, c, x: torques(s.torques),
     "joint_acc": lambda s, c, x: joint_acc(s.joint_acc),
     "undesired_contacts": lambda s, c, x: undesired_contacts(s.contact_force[:, x["undesired_bodies"]],
                                                              x["contact_threshold"]),
-    "stand_still": lambda s, c, x: stand_still(s.joint_pos_rel, s.standing),
+    "stand_still": lambda s, c, x: stand_still(s.joint_pos_rel, s.moving),
+    "joint_deviation_hip": lambda s, c, x: joint_deviation(s.joint_pos_rel, HIP_DEVIATION_JOINTS),
+    "joint_deviation_waist": lambda s, c, x: joint_deviation(s.joint_pos_rel, WAIST_JOINTS),
+    "joint_deviation_arms": lambda s, c, x: joint_deviation(s.joint_pos_rel, ARM_JOINTS),
 }
 """Config weight name -> term. ``x`` carries the env constants and this step's terminations."""
 

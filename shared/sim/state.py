@@ -25,6 +25,8 @@ class MdpState:
     """[N, 29] joint positions (rad)."""
     joint_pos_rel: torch.Tensor
     """[N, 29] joint positions minus the default pose."""
+    joint_pos_obs_rel: torch.Tensor
+    """[N, 29] what the encoders report minus the default pose (true + calibration offset): the policy's view."""
     joint_vel: torch.Tensor
     """[N, 29] joint velocities (rad/s)."""
     joint_acc: torch.Tensor
@@ -43,6 +45,8 @@ class MdpState:
     """[N, 2] bool: foot touched down this step."""
     foot_air_time: torch.Tensor
     """[N, 2] air time (s) the foot had when it touched down (0 elsewhere)."""
+    foot_mode_time: torch.Tensor
+    """[N, 2] how long (s) each foot has been in its current mode: in contact, or in the air."""
     foot_vel_xy: torch.Tensor
     """[N, 2, 2] foot horizontal velocity (world)."""
     contact_force: torch.Tensor
@@ -50,4 +54,6 @@ class MdpState:
     terrain_height: torch.Tensor
     """[N] terrain height under the pelvis."""
     standing: torch.Tensor
-    """[N] bool: the command is a stand command."""
+    """[N] bool: a standing episode (zero command throughout)."""
+    moving: torch.Tensor
+    """[N] bool: the command's norm is above the stand threshold."""
