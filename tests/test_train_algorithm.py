@@ -15,6 +15,7 @@ from rsl_rl.models import MLPModel
 from tensordict import TensorDict
 
 from shared import amp_state
+from shared.config import ConfigError, build
 from shared.models import ParkourFormerActor
 from stages.train.algorithms import (
     AmpDiscriminator,
@@ -25,6 +26,7 @@ from stages.train.algorithms import (
     prediction_targets,
     style_reward,
 )
+from stages.train.algorithms.joint_ppo import AmpConfig
 
 torch.set_num_threads(1)
 
@@ -300,12 +302,15 @@ def test_full_update_on_synthetic_rollout(class_name, motion_file):
     losses = alg.update()
 
     expected = {"surrogate", "value", "entropy", "amp", "amp_grad_penalty", "disc_reference", "disc_policy",
-                "style_reward", "prediction_valid_fraction"}
+                "disc_accuracy", "style_reward", "prediction_valid_fraction"}
     if alg.predicts:
-        expected |= {"prediction", "prediction_generator"}
+        expected |= {"prediction", "prediction_generator", "grad_norm_surrogate", "grad_norm_prediction"}
     assert expected <= set(losses)
     assert all(np.isfinite(v) for v in losses.values()), losses
     assert 0.0 < losses["prediction_valid_fraction"] <= 1.0
+    assert 0.0 <= losses["disc_accuracy"] <= 1.0
+    if alg.predicts:
+        assert losses["grad_norm_surrogate"] > 0 and losses["grad_norm_prediction"] > 0
     assert alg.last_losses == losses
     for name, module in groups.items():
         moved = [not torch.equal(a, b) for a, b in zip(before[name], module.parameters(), strict=True)]
@@ -442,3 +447,64 @@ def test_multi_gpu_reduction_covers_prediction_head_and_discriminator(motion_fil
     for _, head_min, head_max, disc_min, disc_max in results:
         assert head_min == head_max == pytest.approx(1.5)  # mean of 1 and 2
         assert disc_min == disc_max == pytest.approx(15.0)  # mean of 10 and 20
+
+
+def test_windows_crossing_a_reset_are_found_and_ignored():
+    from stages.train.algorithms.joint_ppo import crosses_reset
+
+    g = torch.Generator().manual_seed(0)
+    real = torch.randn(5, 8, 67, generator=g)
+    filled = real.clone()
+    filled[:, :6] = filled[:, :1]  # two steps after a reset: six copies of the first frame
+    assert not crosses_reset(real).any() and crosses_reset(filled).all()
+    fresh = real[:, :1].expand(5, 8, 67)  # the reset step itself
+    assert crosses_reset(fresh).all()
+    # D's policy loss ignores weighted-out windows: the same loss with or without them
+    d = AmpDiscriminator(10, 67, (32,))
+    ref = torch.randn(6, 10, 67, generator=g)
+    pol = torch.cat([torch.randn(4, 10, 67, generator=g), torch.cat([fresh[:4], real[:4, :2]], 1)])
+    w = (~crosses_reset(pol[:, :8])).float()
+    assert w.tolist() == [1.0] * 4 + [0.0] * 4
+    full = d.loss(ref, pol, 0.0, w)["policy_loss"]
+    assert torch.allclose(full, d.loss(ref, pol[:4], 0.0)["policy_loss"])
+
+
+def test_discriminator_joint_set_and_accuracy():
+    from shared import amp_state
+    from shared.g1 import JOINT_NAMES
+    from stages.train.algorithms.joint_ppo import amp_features
+
+    keep = amp_features((r"(left|right)_wrist_yaw_joint",))
+    assert int((~keep).sum()) == 4
+    j = JOINT_NAMES.index("left_wrist_yaw_joint")
+    assert not keep[amp_state.SLICES["joint_pos"].start + j] and not keep[amp_state.SLICES["joint_vel"].start + j]
+    d = AmpDiscriminator(10, 67, (32,), features=keep)
+    assert d.mlp[0].in_features == 10 * 63
+    g = torch.Generator().manual_seed(1)
+    w = torch.randn(3, 10, 67, generator=g)
+    moved = w.clone()
+    moved[..., amp_state.SLICES["joint_pos"].start + j] += 5.0  # D cannot see the excluded joint
+    assert torch.allclose(d(w), d(moved))
+    ref, pol = torch.randn(8, 10, 67, generator=g), torch.randn(8, 10, 67, generator=g)
+    out = d.loss(ref, pol, 0.0)
+    d_ref, d_pol = d(ref), d(pol)
+    hand = 0.5 * ((d_ref > 0).float().mean() + (d_pol < 0).float().mean())
+    assert torch.isclose(out["accuracy"], hand)
+    with pytest.raises(ConfigError, match="exclude_joints"):
+        build(AmpConfig, {"exclude_joints": ["left_tail_joint"]})
+
+
+def test_prediction_loss_in_reference_std_units():
+    g = torch.Generator().manual_seed(2)
+    pred, tgt = torch.randn(4, 2, 67, generator=g), torch.randn(4, 2, 67, generator=g)
+    mask, adv = torch.ones(4, 2), torch.ones(4)
+    raw = prediction_loss(pred, tgt, mask, adv, 2.0)
+    scale = torch.full((67,), 0.5)
+    assert torch.isclose(prediction_loss(pred, tgt, mask, adv, 2.0, scale), raw / 0.25)
+    # a feature with a small reference spread weighs as much as a wide one
+    only = torch.zeros(67)
+    only[0] = 1.0
+    s = torch.ones(67)
+    s[0] = 0.1
+    assert torch.isclose(prediction_loss(only.expand(1, 2, 67), torch.zeros(1, 2, 67), torch.ones(1, 2),
+                                         torch.ones(1), 1.0, s), torch.tensor(100.0))  # (1 / 0.1)^2 per frame

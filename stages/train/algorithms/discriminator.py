@@ -34,23 +34,29 @@ class AmpDiscriminator(nn.Module):
         activation: str = "relu",
         frame_mean: torch.Tensor | None = None,
         frame_std: torch.Tensor | None = None,
+        features: torch.Tensor | None = None,
     ) -> None:
-        """MLP 670 -> 1024 -> 512 -> 1; ``frame_mean/std`` [67] are the reference statistics."""
+        """MLP (window x features) -> 1024 -> 512 -> 1; ``frame_mean/std`` [67] are the reference statistics,
+        ``features`` [67] bool the parts of s_t D sees (None: all)."""
         super().__init__()
         self.window = window
         self.state_dim = state_dim
+        feats = torch.ones(state_dim, dtype=torch.bool) if features is None else torch.as_tensor(features).bool()
+        if feats.shape != (state_dim,) or not bool(feats.any()):
+            raise ValueError(f"AMP discriminator: features must be a [{state_dim}] bool mask with a True entry")
+        self.register_buffer("features", feats)
         # Fixed statistics of the reference data: the policy distribution moves, the reference
         # does not, so D's input scale stays put and no running statistics need syncing across GPUs.
         self.register_buffer("frame_mean", torch.zeros(state_dim) if frame_mean is None else frame_mean.clone().float())
         self.register_buffer("frame_std", torch.ones(state_dim) if frame_std is None else frame_std.clone().float())
-        self.mlp = MLP(window * state_dim, 1, list(hidden_dims), activation)
+        self.mlp = MLP(window * int(feats.sum()), 1, list(hidden_dims), activation)
 
     def normalize(self, windows: torch.Tensor) -> torch.Tensor:
-        """[B, 10, 67] -> standardised [B, 10, 67]."""
-        return (windows - self.frame_mean) / self.frame_std
+        """[B, 10, 67] -> standardised [B, 10, F] of the features D sees."""
+        return ((windows - self.frame_mean) / self.frame_std)[..., self.features]
 
     def score(self, normalized: torch.Tensor) -> torch.Tensor:
-        """Standardised windows [B, 10, 67] -> D [B]."""
+        """Standardised windows [B, 10, F] -> D [B]."""
         return self.mlp(normalized.flatten(-2)).squeeze(-1)
 
     def forward(self, windows: torch.Tensor) -> torch.Tensor:
@@ -72,7 +78,7 @@ class AmpDiscriminator(nn.Module):
         """L_AMP and its parts: reference [Br, 10, 67], policy [Bp, 10, 67] (detached), weights [Bp] in {0, 1}.
 
         Returns "loss" (to minimise), "reference_loss", "policy_loss", "grad_penalty",
-        "d_reference" and "d_policy" (mean scores).
+        "d_reference" and "d_policy" (mean scores) and "accuracy" (share of windows on the right side of 0).
         """
         self._check(reference)
         self._check(policy)
@@ -85,10 +91,14 @@ class AmpDiscriminator(nn.Module):
             pol_loss = pol_err.mean()
         else:
             pol_loss = (pol_err * policy_weights).sum() / policy_weights.sum().clamp_min(1.0)
-        grad = torch.autograd.grad(d_ref.sum(), ref_in, create_graph=True)[0]  # [Br, 10, 67]
+        grad = torch.autograd.grad(d_ref.sum(), ref_in, create_graph=True)[0]  # [Br, 10, F]
         grad_penalty = grad.pow(2).flatten(1).sum(dim=1).mean()
         loss = ref_loss + pol_loss + 0.5 * grad_penalty_coef * grad_penalty
+        right_pol = (d_pol.detach() < 0).float()
+        pol_acc = right_pol.mean() if policy_weights is None else (
+            (right_pol * policy_weights).sum() / policy_weights.sum().clamp_min(1.0))
         return {
+            "accuracy": 0.5 * ((d_ref.detach() > 0).float().mean() + pol_acc),
             "loss": loss,
             "reference_loss": ref_loss.detach(),
             "policy_loss": pol_loss.detach(),

@@ -36,6 +36,7 @@ all-reduced in rsl-rl's buckets every mini-batch (the prediction head is part of
 
 from __future__ import annotations
 
+import re
 from collections import defaultdict
 from dataclasses import dataclass
 from itertools import chain
@@ -49,6 +50,7 @@ from tensordict import TensorDict
 
 from shared import amp_state
 from shared.config import build, require
+from shared.g1 import JOINT_NAMES
 from stages.train.algorithms.amp_storage import AmpRolloutStorage
 from stages.train.algorithms.discriminator import AmpDiscriminator
 from stages.train.algorithms.prediction_loss import prediction_loss
@@ -65,10 +67,14 @@ class PredictionConfig:
     """c2 multiplier for samples with negative advantage (positive ones get 1.0)."""
     mask_terminal_frame: bool = False
     """Also mask the terminal frame of an episode (see prediction_loss)."""
+    grad_norm_every: int = 10
+    """Every this many updates, measure the actor-gradient norms of the surrogate and of c2 L_pred on the
+    first mini-batch (two extra backward passes; 0: never)."""
 
     def __post_init__(self) -> None:
         require(self.loss_coef >= 0, "loss_coef", "must be >= 0")
         require(self.negative_advantage_weight >= 0, "negative_advantage_weight", "must be >= 0")
+        require(self.grad_norm_every >= 0, "grad_norm_every", "must be >= 0")
 
 
 @dataclass
@@ -105,6 +111,11 @@ class AmpConfig:
     """Reference windows per mini-batch; 0 = the mini-batch size."""
     reward_chunk: int = 16384
     """Windows per discriminator call when scoring a rollout (bounds memory)."""
+    exclude_joints: tuple[str, ...] = (r"(left|right)_wrist_yaw_joint",)
+    """Joints (full-match regexes) whose position and velocity D does not see: by default the ones the
+    reference holds still (motion_retarget's joint_stats.parquet), which would give a policy away."""
+    min_std: float = 0.05
+    """Floor of the reference std that standardises D's input (rad, or the scaled unit)."""
 
     def __post_init__(self) -> None:
         require(self.future_frames >= 1, "future_frames", "must be >= 1")
@@ -119,6 +130,28 @@ class AmpConfig:
         require(self.reward_chunk > 0, "reward_chunk", "must be > 0")
         require(self.step_dt > 0, "step_dt", "must be > 0")
         require(self.frame_dt is None or self.frame_dt > 0, "frame_dt", "must be > 0")
+        require(self.min_std > 0, "min_std", "must be > 0")
+        unknown = [p for p in self.exclude_joints if not any(re.fullmatch(p, n) for n in JOINT_NAMES)]
+        require(not unknown, "exclude_joints", f"{unknown} match no G1 joint")
+
+
+def amp_features(exclude_joints: tuple[str, ...]) -> torch.Tensor:
+    """[67] bool mask of the AMP state parts the discriminator sees (joint pos/vel of excluded joints off)."""
+    keep = torch.ones(amp_state.AMP_DIM, dtype=torch.bool)
+    for j, name in enumerate(JOINT_NAMES):
+        if any(re.fullmatch(p, name) for p in exclude_joints):
+            keep[amp_state.SLICES["joint_pos"].start + j] = False
+            keep[amp_state.SLICES["joint_vel"].start + j] = False
+    return keep
+
+
+def crosses_reset(history: torch.Tensor) -> torch.Tensor:
+    """[...] bool for AMP histories [..., 8, 67] that reach back past an episode start.
+
+    A reset fills the history with copies of its first frame, so until they scroll out its two
+    oldest frames are identical; real consecutive frames never are (a giveaway D would learn).
+    """
+    return (history[..., 0, :] == history[..., 1, :]).all(dim=-1)
 
 
 class JointPPO(PPO):
@@ -168,16 +201,23 @@ class JointPPO(PPO):
         if reference_motions.window != window:
             raise ValueError(f"JointPPO: reference windows have {reference_motions.window} frames, need {window}")
         self.reference = reference_motions.to(self.device)
-        # Floor 0.05: a near-constant reference dimension must not blow policy windows up to huge inputs.
-        mean, std = self.reference.frame_mean_std(min_std=0.05)
+        # The std floor: a near-constant reference dimension must not blow policy windows up to huge inputs.
+        mean, std = self.reference.frame_mean_std(min_std=self.amp_cfg.min_std)
         self.discriminator = AmpDiscriminator(
-            window, storage.state_dim, self.amp_cfg.hidden_dims, self.amp_cfg.activation, mean, std
+            window, storage.state_dim, self.amp_cfg.hidden_dims, self.amp_cfg.activation, mean, std,
+            amp_features(self.amp_cfg.exclude_joints),
         ).to(self.device)
+        self.prediction_scale = std
+        """[67] reference std (floored): L_pred is measured in it, so c2 weighs every feature alike."""
         self.disc_optimizer = torch.optim.AdamW(
             self.discriminator.parameters(), lr=self.amp_cfg.learning_rate, weight_decay=self.amp_cfg.weight_decay
         )
         self.style_reward_mean = 0.0
         """Mean style reward of the last rollout (logged)."""
+        self.grad_norms: dict[str, float] = {}
+        """Last measured actor-gradient norms of the surrogate and of c2 L_pred (``grad_norm_every``)."""
+        self.num_updates = 0
+        """Calls of ``update`` so far."""
         self.last_losses: dict[str, float] = {}
         """Loss dict of the last ``update`` (for a stage's metrics table; rsl-rl's logger gets it too)."""
 
@@ -228,6 +268,8 @@ class JointPPO(PPO):
             future = st.real_future_frames(*st.targets_and_mask())
         windows = torch.cat([history, future], dim=2).flatten(0, 1)  # [T*N, 10, 67]
         rewards = torch.cat([self.discriminator.style_reward(chunk) for chunk in windows.split(self.amp_cfg.reward_chunk)])
+        # A window reaching back past a reset is not a motion D has judged (it never trains on them): no style reward.
+        rewards = torch.where(crosses_reset(windows[:, : st.history_frames]), torch.zeros_like(rewards), rewards)
         return rewards.view(st.num_transitions_per_env, st.num_envs)
 
     # ----------------------------------------------------------------- update
@@ -278,7 +320,7 @@ class JointPPO(PPO):
                 predicted = predicted.float()
                 pred_loss = prediction_loss(
                     predicted, batch.prediction_targets, batch.prediction_mask, batch.advantages,
-                    pc.negative_advantage_weight,
+                    pc.negative_advantage_weight, self.prediction_scale,
                 )
                 if pc.loss_coef > 0:
                     loss = loss + pc.loss_coef * pred_loss
@@ -288,8 +330,13 @@ class JointPPO(PPO):
                 future = batch.real_future
                 window_weights = batch.prediction_mask.prod(dim=-1)  # windows made only of real frames
             policy_windows = torch.cat([history, future], dim=1)  # [B, 10, 67]
+            real = (~crosses_reset(history)).float()  # windows past a reset teach D nothing about motion
+            window_weights = real if window_weights is None else window_weights * real
             reference = self.reference.sample(ac.reference_batch_size or batch_size)
             amp = self.discriminator.loss(reference, policy_windows, ac.grad_penalty_coef, window_weights)
+            if pred_loss is not None and num_updates == 0 and pc.grad_norm_every and \
+                    self.num_updates % pc.grad_norm_every == 0:
+                self.grad_norms = self._grad_norms(surrogate_loss, pc.loss_coef * pred_loss)
             generator_loss = None
             if predicted is not None and ac.grad_to_prediction and ac.loss_coef > 0:
                 generator_loss = self.discriminator.generator_loss(torch.cat([history, predicted], dim=1))
@@ -316,6 +363,7 @@ class JointPPO(PPO):
             sums["amp_grad_penalty"] += amp["grad_penalty"].item()
             sums["disc_reference"] += amp["d_reference"].item()
             sums["disc_policy"] += amp["d_policy"].item()
+            sums["disc_accuracy"] += amp["accuracy"].item()
             sums["prediction_valid_fraction"] += batch.prediction_mask.mean().item()
             if pred_loss is not None:
                 sums["prediction"] += pred_loss.item()
@@ -326,10 +374,21 @@ class JointPPO(PPO):
         self.actor.update_normalization(obs)
         self.critic.update_normalization(obs)
         st.clear()
+        self.num_updates += 1
         losses = {key: value / max(num_updates, 1) for key, value in sums.items()}
         losses["style_reward"] = self.style_reward_mean
+        losses |= self.grad_norms
         self.last_losses = dict(losses)
         return losses
+
+    def _grad_norms(self, surrogate: torch.Tensor, prediction: torch.Tensor) -> dict[str, float]:
+        """Actor-gradient norms of the surrogate and of c2 L_pred (graph kept for the real backward)."""
+        params = [p for p in self.actor.parameters() if p.requires_grad]
+        out = {}
+        for name, term in (("grad_norm_surrogate", surrogate), ("grad_norm_prediction", prediction)):
+            grads = torch.autograd.grad(term, params, retain_graph=True, allow_unused=True)
+            out[name] = float(torch.sqrt(sum((g.detach() ** 2).sum() for g in grads if g is not None)))
+        return out
 
     def _adapt_learning_rate(self, old_params: tuple[torch.Tensor, ...], new_params: tuple[torch.Tensor, ...]) -> None:
         """rsl-rl's KL-adaptive learning rate (identical rule, shared across GPUs)."""

@@ -58,15 +58,20 @@ def prediction_loss(
     mask: torch.Tensor,
     advantages: torch.Tensor,
     negative_weight: float,
+    scale: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """L_pred = (1/|M|) sum_i w_i sum_k m_ik ||ŝ_ik - s_ik||^2 with |M| = sum m_ik.
+    """L_pred = (1/|M|) sum_i w_i sum_k m_ik ||(ŝ_ik - s_ik) / sigma||^2 with |M| = sum m_ik.
 
-    predicted, targets [B, H, D]; mask [B, H]; advantages [B] or [B, 1].
+    predicted, targets [B, H, D]; mask [B, H]; advantages [B] or [B, 1]; ``scale`` sigma [D] (the
+    reference std per feature, so that c2 weighs every feature alike; None: unscaled).
     """
     if predicted.shape != targets.shape:
         raise ValueError(f"prediction loss: predicted {tuple(predicted.shape)} vs targets {tuple(targets.shape)}")
     weights = advantage_weights(advantages, negative_weight).unsqueeze(-1)  # [B, 1]
-    squared = (predicted - targets).pow(2).sum(dim=-1)  # [B, H]
+    err = predicted - targets
+    if scale is not None:
+        err = err / scale
+    squared = err.pow(2).sum(dim=-1)  # [B, H]
     return (weights * mask * squared).sum() / mask.sum().clamp_min(1.0)
 
 
