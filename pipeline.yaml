@@ -66,7 +66,7 @@ profiles:
       env: {num_envs: 8, terminations: {episode_length_s: 0.2}}
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
-      evaluation: {steps: 10}
+      evaluation: {steps: 10, episodes: 1}
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL

@@ -1,12 +1,13 @@
-"""The fixed-protocol evaluation (stages/train/evaluate.py) and the env's full reset."""
+"""The fixed-protocol evaluation (stages/train/evaluate.py) on its own envs, and the env's full reset."""
 
 from __future__ import annotations
 
-import pytest
 import torch
-from test_train_env import _balance_actions, make_env
+from test_sim_env import QUIET, _balance_actions, make_env
 
-from stages.train.evaluate import evaluate
+from shared.config import build
+from shared.sim import EnvConfig
+from stages.train.evaluate import EvalEnvs, eval_env_config
 
 torch.set_num_threads(1)
 
@@ -19,7 +20,7 @@ class ZeroPolicy(torch.nn.Module):
 
 
 class BalancePolicy(torch.nn.Module):
-    """The hand-written stance controller of test_train_env, which stands for 5 s on flat ground."""
+    """The hand-written stance controller of test_sim_env, which stands for 5 s on flat ground."""
 
     def __init__(self, action_scale: torch.Tensor) -> None:
         super().__init__()
@@ -31,49 +32,77 @@ class BalancePolicy(torch.nn.Module):
         return _balance_actions(obs["policy"], self.action_scale)
 
 
-def test_falling_and_standing_policies_are_told_apart() -> None:
-    env = make_env(3, terminations={"torso_contact": False})
-    fallen = evaluate(env, ZeroPolicy(), steps=200)
-    assert fallen.fall_fraction == 1.0
-    assert 25 < fallen.episode_length_steps < 150  # it stands for a moment, then tips over
-    assert 0.0 <= fallen.tracking_vel <= 1.0 and fallen.num_envs == 3 and not fallen.stochastic
+class Carried(BalancePolicy):
+    """Balances and has the base carried at ``speed`` along +x of the base frame (a stand-in walker)."""
 
+    def __init__(self, env, speed: float) -> None:
+        super().__init__(env.action_scale)
+        self.env, self.speed = env, speed
+
+    def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
+        from shared.sim.rotations import quat_rotate
+
+        qpos, qvel = self.env.backend.state("qpos"), self.env.backend.state("qvel")
+        fwd = quat_rotate(qpos[:, 3:7].float(), torch.tensor([[self.speed, 0.0, 0.0]]).expand(len(qpos), 3))
+        qvel[:, :2] = fwd[:, :2].to(qvel.dtype)
+        return super().forward(obs, stochastic_output)
+
+
+def flat_evals(n: int = 3, steps: int = 120, **env) -> EvalEnvs:
+    cfg = build(EnvConfig, dict(QUIET, nthread=2, terminations={"torso_contact": False}, **env))
+    return EvalEnvs(cfg, None, (0,), n, steps, (0.5, 0.8), seed=7)
+
+
+def test_eval_env_config_is_a_straight_velocity_protocol() -> None:
+    cfg = eval_env_config(dict(QUIET), 5, 500, (0.5, 0.8), seed=3)
+    cc = cfg.commands
+    assert cfg.num_envs == 5 and cfg.seed == 3 and not cfg.curriculum.enabled
+    assert cc.velocity_fraction == 1.0 and cc.standing_fraction == 0.0 and not cc.curriculum
+    assert cc.ranges(1.0) == {"lin_vel_x": (0.5, 0.8), "lin_vel_y": (0.0, 0.0), "yaw_rate": (0.0, 0.0)}
+    assert cfg.reference_init.probability == 0.0 and cfg.terminations.episode_length_s >= 10.0
+
+
+def test_falling_standing_and_carried_policies_are_told_apart() -> None:
+    ev = flat_evals()
+    env = ev.parts[0][0]
+    fallen = ev.evaluate(ZeroPolicy(), stochastic=False).types["flat"]
+    assert fallen.survival == 0.0 and fallen.episodes == 3
+    assert 25 < fallen.episode_length_steps < 120
     balance = BalancePolicy(env.action_scale)
-    standing = evaluate(env, balance, steps=120, stochastic=True)
-    assert standing.fall_fraction == 0.0 and standing.episode_length_steps == 120.0
+    standing = ev.evaluate(balance, stochastic=True).types["flat"]
+    assert standing.survival == 1.0 and standing.episode_length_steps == 120.0
     assert len(balance.calls) == 120 and all(balance.calls)  # the mode reaches the policy every step
-    # the rollout leaves every env at the start of a fresh episode
-    assert (env.episode_length_buf == 0).all()
+    assert abs(standing.speed_ratio) < 0.15 and standing.distance < 0.5
+    carried = ev.evaluate(Carried(env, 0.65), stochastic=False).types["flat"]
+    # ~0.65 m/s against commands of 0.5-0.8 (dragged, it trips within ~1 s: the figures cover its steps)
+    assert 0.6 < carried.speed_ratio < 1.6, carried
+    per_step = carried.distance / (carried.episode_length_steps * 0.02)
+    assert 0.4 < per_step < 1.0 and carried.tracking > standing.tracking
+    back = ev.evaluate(Carried(env, -0.4), stochastic=False).types["flat"]
+    assert back.speed_ratio < -0.2, back
+    # fixed seeds: the same policy gives the same figures twice
+    again = ev.evaluate(Carried(env, 0.65), stochastic=False).types["flat"]
+    assert again == carried
 
 
-def test_fall_stops_the_rollout_early_and_counts_only_first_episodes() -> None:
-    env = make_env(2, terminations={"torso_contact": False})
-    calls = []
-
-    class Counting(ZeroPolicy):
-        def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
-            calls.append(1)
-            return super().forward(obs, stochastic_output)
-
-    e = evaluate(env, Counting(), steps=1000)
-    # both robots fall within 3 s, so the loop stops long before 1000 steps and the restarted
-    # episodes after a fall add nothing to the mean
-    assert len(calls) < 150 and e.episode_length_steps <= len(calls)
-
-
-def test_bad_step_counts_are_refused() -> None:
-    env = make_env(1)
-    with pytest.raises(ValueError, match=r"evaluation steps must be in \[1, 1000\]"):
-        evaluate(env, ZeroPolicy(), steps=0)
-    with pytest.raises(ValueError, match="got 1001"):
-        evaluate(env, ZeroPolicy(), steps=1001)
+def test_evaluation_never_touches_the_training_env() -> None:
+    train = make_env(4, curriculum={"max_init_level": 1}, terrain={"flat_rows": 2, "flat_cols": 2})
+    for _ in range(5):
+        train.step(torch.zeros(4, 29))
+    level, steps = train.level.clone(), train.episode_length_buf.clone()
+    sums = {k: v.clone() for k, v in train.reward_sums.items()}
+    ev = flat_evals(2, 40)
+    ev.evaluate(ZeroPolicy(), stochastic=False)
+    assert torch.equal(train.level, level) and torch.equal(train.episode_length_buf, steps)
+    assert all(torch.equal(train.reward_sums[k], v) for k, v in sums.items())
+    assert ev.parts[0][0] is not train
 
 
 def test_reset_restarts_every_env_and_drops_partial_sums() -> None:
     env = make_env(2)
     for _ in range(5):
         env.step(torch.zeros(2, 29))
-    assert (env.episode_length_buf == 5).all() and env.reward_sums["alive"].abs().sum() > 0
+    assert (env.episode_length_buf == 5).all() and env.reward_sums["track_lin_vel"].abs().sum() > 0
     obs = env.reset()
     assert (env.episode_length_buf == 0).all()
     assert all(float(v.abs().sum()) == 0.0 for v in env.reward_sums.values())

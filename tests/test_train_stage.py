@@ -46,7 +46,9 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     metrics = pq.read_table(out / "metrics.parquet")
     assert metrics["iteration"].to_pylist() == [0, 1]
     for col in ("Loss/surrogate", "Loss/value", "Loss/prediction", "Loss/amp", "Loss/disc_reference",
-                "Train/mean_episode_length", "reward/alive", "curriculum/mean_level", "metrics/tracking_vel"):
+                "Train/mean_episode_length", "reward/track_lin_vel", "reward/termination", "curriculum/mean_level",
+                "curriculum/command_level", "metrics/tracking_vel", "Loss/disc_accuracy", "Loss/style_reward",
+                "Loss/grad_norm_surrogate", "Loss/grad_norm_prediction"):
         assert col in metrics.column_names, col
     losses = [c for c in metrics.column_names if c.startswith("Loss/")]
     assert all(math.isfinite(v) for c in losses for v in metrics[c].to_pylist()), losses
@@ -57,17 +59,27 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     meta = {p.key: p.value for p in model.metadata_props}
     assert json.loads(meta["joint_names"])[0] == "left_hip_pitch_joint"
     assert len(json.loads(meta["kp"])) == 29 and json.loads(meta["control_dt"]) == 0.02
+    envelope = json.loads(meta["command_envelope"])
+    assert envelope["lin_vel_x"][0] < envelope["lin_vel_x"][1] and "yaw_rate" in envelope
+    assert saved["infos"]["command_envelope"]["lin_vel_x"] == envelope["lin_vel_x"]
     cfg = json.loads((out / "train_cfg.json").read_text())
     assert cfg["rsl_rl"]["algorithm"]["class_name"].endswith("JointPPO")
 
     report = json.loads((out / "evaluation.json").read_text())
     assert report["first_iteration"] == 0 and report["last_iteration"] == 1 and report["steps"] == 10
-    for mode, stochastic in (("deterministic", False), ("stochastic", True)):
+    tiles = pq.read_table(out / "train_tiles.parquet")
+    aliases = {"rough_ground": "rough", "climb_slope": "slope"}
+    types = {aliases.get(t, t) for t in tiles["type"].to_pylist()} | {"flat", "all"}
+    for t in types:  # flat fields: mean action plain, sampled actions with _sampled
+        for metric in ("survival", "speed_ratio", "yaw_rate_error", "tracking", "distance"):
+            assert math.isfinite(report[f"{metric}_{t}"]) and math.isfinite(report[f"{metric}_{t}_sampled"]), (metric, t)
+        assert 0 <= report[f"survival_{t}"] <= 1
+    for mode in ("deterministic", "stochastic"):
         before, after = report[mode]["before"], report[mode]["after"]
-        assert before["stochastic"] is stochastic and before["steps"] == 10 and before["num_envs"] == 8
-        assert 1 <= before["episode_length_steps"] <= 10 and 0 <= after["fall_fraction"] <= 1
-        assert report[mode]["ratio_episode_length"] == pytest.approx(
-            after["episode_length_steps"] / before["episode_length_steps"])
+        assert set(before) == set(after) and "flat" in after
+        assert after["all"]["episode_length_steps"] <= 10
+        assert report["speed_ratio_flat" + ("" if mode == "deterministic" else "_sampled")] == \
+            after["flat"]["speed_ratio"]
 
 
 def test_resume_continues_from_checkpoint(repo: Path) -> None:

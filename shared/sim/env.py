@@ -184,6 +184,8 @@ class ParkourEnv(VecEnv):
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None
         """Optional ``recording.EpisodeRecorder`` fed every step."""
+        self.last_state: MdpState | None = None
+        """The state after the last step's physics, before any env was reset (evaluation reads it)."""
         self._depth_image: torch.Tensor | None = None
         self._step_count = 0
 
@@ -321,6 +323,7 @@ class ParkourEnv(VecEnv):
         log = {"/env/unstable_resets": float(unstable.sum()), "/env/terminated": float(terminated.float().mean()),
                "/curriculum/mean_level": float(self.level.float().mean()),
                "/curriculum/command_level": self.command_level}
+        self.last_state = s
         if len(ids):
             self.unstable_total += int(unstable.sum())
             log |= self._episode_log(ids, terminated, time_out)

@@ -70,17 +70,30 @@ class ModelConfig:
 
 @dataclass
 class EvaluationConfig:
-    """The fixed-protocol rollout (``evaluate.py``) run before training and after it."""
+    """The fixed-protocol evaluation (``evaluate.py``) run before training and after it, on its own envs."""
 
     steps: int = 500
-    """Control steps per rollout (10 s); 0 skips the evaluation."""
+    """Control steps per episode (10 s); 0 skips the evaluation."""
     modes: tuple[Literal["deterministic", "stochastic"], ...] = ("deterministic", "stochastic")
     """Action modes to measure: the distribution's mean (as deployed) and samples (as in training)."""
+    rows: tuple[int, ...] = (0, 1)
+    """Difficulty rows of every training type to evaluate."""
+    episodes: int = 8
+    """Episodes per (type, row) cell, and on the flat grid."""
+    speed: tuple[float, float] = (0.5, 0.8)
+    """Forward speed command (m/s), drawn once per episode; straight (no lateral or yaw command)."""
+    seed: int = 1234
+    """Seed of the evaluation envs (the same before and after training)."""
+    flat: bool = True
+    """Also evaluate on a flat grid ("flat" in evaluation.json)."""
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
         require(len(self.modes) >= 1 and len(set(self.modes)) == len(self.modes), "modes",
                 f"must list each mode once, got {list(self.modes)}")
+        require(all(r >= 0 for r in self.rows), "rows", "must be >= 0")
+        require(self.episodes >= 1, "episodes", "must be >= 1")
+        require(0 < self.speed[0] <= self.speed[1], "speed", f"must satisfy 0 < min <= max, got {list(self.speed)}")
 
 
 @dataclass

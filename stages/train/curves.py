@@ -15,8 +15,10 @@ PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("mean episode length (steps)", ("Train/mean_episode_length",)),
     ("velocity tracking", ("metrics/tracking_vel", "reward/track_lin_vel", "reward/track_ang_vel")),
     ("L_pred", ("Loss/prediction",)),
+    ("actor gradient norm", ("Loss/grad_norm_surrogate", "Loss/grad_norm_prediction")),
     ("discriminator output", ("Loss/disc_reference", "Loss/disc_policy")),
-    ("mean terrain level", ("curriculum/mean_level",)),
+    ("style reward, D accuracy", ("Loss/style_reward", "Loss/disc_accuracy")),
+    ("curriculum: terrain level, command level", ("curriculum/mean_level", "curriculum/command_level")),
 )
 """(title, metric columns) of each panel."""
 
@@ -24,7 +26,7 @@ PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
 def plot_curves(table: pa.Table, path: str | Path, title: str = "") -> None:
     """Plot the standard panels from a metrics table (columns that are absent are skipped)."""
     it = table["iteration"].to_pylist()
-    fig, axes = plt.subplots(2, 3, figsize=(15, 7.5), constrained_layout=True)
+    fig, axes = plt.subplots(2, 4, figsize=(19, 7.5), constrained_layout=True)
     for ax, (name, cols) in zip(axes.flat, PANELS, strict=True):
         for c in cols:
             if c in table.column_names:

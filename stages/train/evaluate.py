@@ -1,64 +1,176 @@
-"""Fixed-protocol evaluation of a policy on the training env: how long it survives, how well it tracks.
+"""Fixed-protocol evaluation of a policy: does it walk, terrain type by terrain type.
 
-rsl-rl's ``Train/mean_episode_length`` is a biased measure early in training: it averages only the
-episodes that have *ended*, so the first iterations see only the shortest ones, and the random
-initial episode lengths add early time-outs (the first iteration of a run reads ~11 steps). Here every
-env restarts at once and its first episode is followed for ``steps`` control steps, so the policy before
-training and after it are measured the same way. Episodes that end during the rollout go through the
-env's normal reset (so the curriculum may move those envs' rows, as it does in training).
+rsl-rl's ``Train/mean_episode_length`` is a biased measure early in training (it averages only
+the episodes that have ended), and the training env moves its curriculum as episodes end. So
+the stage evaluates on envs of its own (``EvalEnvs``): curriculum off, no standing episodes,
+no reference-state init, fixed seeds, every env on a fixed (type, row) cell, a straight
+velocity command drawn once per episode from ``speed`` (forward, base frame). Each env's first
+episode is followed for ``steps`` control steps (10 s), with the mean action (as deployed) or
+sampled actions (as in training). "flat" is an extra cell on a flat grid of its own.
+
+Per type (over its cells): ``survival`` (share of episodes with no fall within the rollout; leaving
+the map is no fall), ``speed_ratio`` (mean base speed along the commanded direction / commanded
+speed), ``yaw_rate_error`` (mean |w_z|, rad/s, the command being 0), ``tracking`` (mean
+exp(-|v_cmd - v|^2 / std^2)) and ``distance`` (path length, m), each averaged over episodes, with
+the per-step figures over the steps an episode survived.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import torch
 
-from shared.sim import ParkourEnv
+from shared import policy_obs as pobs
+from shared.config import build, to_dict
+from shared.sim import EnvConfig, ParkourEnv
+from shared.sim.tiles import load_tiles
+
+TYPE_ALIAS = {"rough_ground": "rough", "climb_slope": "slope"}
+"""Short names in the flat evaluation.json fields (``speed_ratio_rough``)."""
+
+
+@dataclass
+class TypeResult:
+    """One terrain type's figures over its evaluated episodes."""
+
+    episodes: int
+    survival: float
+    speed_ratio: float
+    yaw_rate_error: float
+    tracking: float
+    distance: float
+    episode_length_steps: float
 
 
 @dataclass
 class Evaluation:
-    """Survival and tracking of one policy over one fixed-length rollout of every env."""
+    """One policy, one action mode, every evaluated type."""
 
-    episode_length_steps: float
-    """Mean control steps survived, capped at ``steps`` (episodes still running count as ``steps``)."""
-    fall_fraction: float
-    """Share of envs whose episode terminated (fell, torso contact, out of bounds) within ``steps``."""
-    tracking_vel: float
-    """Mean velocity-tracking score exp(-|v_cmd - v|^2 / std^2) over the steps survived."""
-    steps: int
-    """Rollout length (control steps)."""
-    num_envs: int
-    """Envs rolled out."""
     stochastic: bool
-    """Whether actions were sampled (as in training) or the distribution's mean (as deployed)."""
+    steps: int
+    types: dict[str, TypeResult] = field(default_factory=dict)
+
+    def flat(self, suffix: str = "") -> dict[str, float]:
+        """``<metric>_<type><suffix>`` fields (plus ``_all``) for evaluation.json."""
+        out = {}
+        for name, r in self.types.items():
+            key = TYPE_ALIAS.get(name, name)
+            for metric, value in asdict(r).items():
+                out[f"{metric}_{key}{suffix}"] = value
+        return out
 
 
-@torch.inference_mode()
-def evaluate(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: bool = False) -> Evaluation:
-    """Restart every env, roll ``policy`` out for ``steps`` control steps and measure its first episodes."""
-    if steps < 1 or steps > env.max_episode_length:
-        raise ValueError(f"evaluation steps must be in [1, {int(env.max_episode_length)}] (the episode "
-                         f"length), got {steps}")
+def eval_env_config(env: dict, num_envs: int, steps: int, speed: tuple[float, float], seed: int,
+                    terrain: dict | None = None) -> EnvConfig:
+    """The evaluation env: the training env's config with the protocol's overrides."""
+    cfg = to_dict(env) if not isinstance(env, dict) else {**env}
+    cfg = {k: (dict(v) if isinstance(v, dict) else v) for k, v in cfg.items()}
+    cfg.update(num_envs=num_envs, seed=seed)
+    cfg["curriculum"] = {**cfg.get("curriculum", {}), "enabled": False}
+    straight = (0.0, 0.0)
+    cfg["commands"] = {**cfg.get("commands", {}), "velocity_fraction": 1.0, "standing_fraction": 0.0,
+                       "curriculum": False, "lin_vel_x_range": tuple(speed), "initial_lin_vel_x": tuple(speed),
+                       "lin_vel_y_range": straight, "initial_lin_vel_y": straight, "yaw_rate_range": straight,
+                       "initial_yaw_rate": straight, "resample_s": (1e6, 1e6), "stand_threshold": 0.0}
+    cfg["reference_init"] = {**cfg.get("reference_init", {}), "probability": 0.0}
+    cfg["terminations"] = {**cfg.get("terminations", {}), "episode_length_s": steps * 0.02 + 0.02}
+    if terrain is not None:
+        cfg["terrain"] = terrain
+    return build(EnvConfig, cfg, "train.evaluation.env")
+
+
+class EvalEnvs:
+    """The evaluation envs of a training config: one on the training tiles, one on a flat grid."""
+
+    def __init__(self, env_cfg: EnvConfig, tiles: Path | None, rows: tuple[int, ...], episodes: int, steps: int,
+                 speed: tuple[float, float], seed: int, flat: bool = True):
+        self.steps, self.seed = steps, seed
+        self.parts: list[tuple[ParkourEnv, list[str]]] = []
+        """(env, type name of each env)."""
+        base = to_dict(env_cfg)
+        if tiles is not None:
+            table = load_tiles(tiles)
+            cells = []
+            for t, name in enumerate(table.type_names):
+                col = int(table.col[table.type_id == t][0])
+                for r in rows:
+                    if r < table.num_rows and int(table.grid[r, col]) >= 0:
+                        cells += [(name, col, r)] * episodes
+            if cells:
+                env = ParkourEnv(eval_env_config(base, len(cells), steps, speed, seed))
+                env.col[:] = torch.tensor([c for _, c, _ in cells])
+                env.level[:] = torch.tensor([r for _, _, r in cells])
+                self.parts.append((env, [n for n, _, _ in cells]))
+        if flat:
+            terrain = {"flat_rows": 1, "flat_cols": 1, "tile_size": 16.0, "flat_goal_distance": 8.0}
+            env = ParkourEnv(eval_env_config(base, episodes, steps, speed, seed + 1, terrain))
+            self.parts.append((env, ["flat"] * episodes))
+
+    @torch.inference_mode()
+    def evaluate(self, policy: torch.nn.Module, stochastic: bool) -> Evaluation:
+        """Roll ``policy`` out on every evaluation env from the same seeds and aggregate per type."""
+        out = Evaluation(stochastic=stochastic, steps=self.steps)
+        per_type: dict[str, list[dict[str, float]]] = {}
+        for k, (env, names) in enumerate(self.parts):
+            env.generator.manual_seed(self.seed + 7919 * k)
+            for i, rec in enumerate(_rollout(env, policy, self.steps, stochastic)):
+                per_type.setdefault(names[i], []).append(rec)
+        for name, recs in per_type.items():
+            out.types[name] = _aggregate(recs)
+        everything = [r for recs in per_type.values() for r in recs]
+        if everything:
+            out.types["all"] = _aggregate(everything)
+        return out
+
+    def close(self) -> None:
+        """Finish the envs."""
+        for env, _ in self.parts:
+            env.close()
+
+
+def _aggregate(recs: list[dict[str, float]]) -> TypeResult:
+    """Mean of each figure over a type's episode records."""
+    def mean(key: str) -> float:
+        return sum(r[key] for r in recs) / len(recs)
+
+    return TypeResult(episodes=len(recs), survival=mean("survived"), speed_ratio=mean("speed_ratio"),
+                      yaw_rate_error=mean("yaw_rate_error"), tracking=mean("tracking"), distance=mean("distance"),
+                      episode_length_steps=mean("steps"))
+
+
+def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: bool) -> list[dict[str, float]]:
+    """Restart every env and follow its first episode for ``steps`` control steps; one record per env."""
     obs = env.reset()
-    n = env.num_envs
-    running = torch.ones(n, dtype=torch.bool, device=env.device)  # [N] first episode still going
-    survived = torch.zeros(n, device=env.device)  # [N] steps survived
-    fell = torch.zeros(n, dtype=torch.bool, device=env.device)
-    track_sum = torch.zeros(n, device=env.device)
+    n, dev = env.num_envs, env.device
+    running = torch.ones(n, dtype=torch.bool, device=dev)
+    survived, along, yaw_err, track, path = (torch.zeros(n, device=dev) for _ in range(5))
+    fell = torch.zeros(n, dtype=torch.bool, device=dev)
+    cmd = obs["policy"].view(n, pobs.HISTORY, pobs.OBS_DIM)[:, -1, pobs.SLICES["velocity_command"]].clone()
+    cmd = cmd / pobs.SCALES["velocity_command"]
+    speed = cmd[:, :2].norm(dim=-1).clamp(min=1e-6)
+    prev_xy = env.backend.state("qpos")[:, :2].float().clone()
     for _ in range(steps):
         actions = policy(obs, stochastic_output=stochastic)
-        obs, _, dones, extras = env.step(actions.to(env.device))
-        survived += running.float()
-        track_sum += torch.where(running, extras["tracking_vel"], torch.zeros_like(track_sum))
+        obs, _, dones, extras = env.step(actions.to(dev))
         ended = running & dones.bool()
         fell |= ended & ~extras["time_outs"].bool()
+        alive = running & ~ended  # this step's state is still the episode's (ended envs were reset)
+        s = env.last_state
+        v = s.base_lin_vel[:, :2]
+        along += torch.where(alive, (v * cmd[:, :2]).sum(-1) / speed, torch.zeros_like(along))
+        yaw_err += torch.where(alive, (s.base_ang_vel[:, 2] - cmd[:, 2]).abs(), torch.zeros_like(yaw_err))
+        track += torch.where(running, extras["tracking_vel"], torch.zeros_like(track))
+        xy = s.base_pos[:, :2]
+        path += torch.where(alive, (xy - prev_xy).norm(dim=-1), torch.zeros_like(path))
+        prev_xy = xy.clone()
+        survived += running.float()
         running &= ~ended
-        if not running.any():  # every first episode is over: the rest would not change the result
+        if not running.any():
             break
-    env.reset()  # leave no half-evaluated episode behind for training or a later evaluation
-    return Evaluation(
-        episode_length_steps=float(survived.mean()), fall_fraction=float(fell.float().mean()),
-        tracking_vel=float((track_sum / survived.clamp(min=1)).mean()), steps=steps, num_envs=n,
-        stochastic=stochastic)
+    env.reset()
+    alive_steps = survived.clamp(min=1)
+    return [{"survived": float(~fell[i]), "speed_ratio": float(along[i] / alive_steps[i] / speed[i]),
+             "yaw_rate_error": float(yaw_err[i] / alive_steps[i]), "tracking": float(track[i] / alive_steps[i]),
+             "distance": float(path[i]), "steps": float(survived[i])} for i in range(n)]

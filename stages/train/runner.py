@@ -11,7 +11,16 @@ from rsl_rl.runners import OnPolicyRunner
 
 
 class TrainRunner(OnPolicyRunner):
-    """OnPolicyRunner whose checkpoints load with ``weights_only=True``."""
+    """OnPolicyRunner whose checkpoints load with ``weights_only=True`` and carry the command envelope."""
+
+    def save(self, path: str, infos: dict | None = None) -> None:
+        """rsl-rl's checkpoint, with infos["command_envelope"] (the deploy stage clamps commands to it)."""
+        cc = getattr(getattr(self.env, "cfg", None), "commands", None)
+        if cc is not None and hasattr(self.env, "command_level"):
+            r = cc.ranges(self.env.command_level)
+            infos = {**(infos or {}), "command_envelope": {k: [float(v[0]), float(v[1])] for k, v in r.items()}
+                     | {"goal_speed_max": [0.0, float(cc.lin_vel_x[1])]}}
+        super().save(path, infos)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:

@@ -8,8 +8,10 @@ rsl-rl's on-policy loop over the batched MuJoCo env, and writes
 - ``metrics.parquet``: one row per iteration with every loss, reward term,
   curriculum level and episode metric; ``tensorboard/``: the same as events;
 - ``curves.png``; ``policy.onnx`` with the deploy metadata; ``train_cfg.json``;
-- ``evaluation.json``: the fixed-protocol rollout (``evaluate.py``) of the policy before and
-  after training, deterministic and stochastic, with the after/before ratios.
+- ``evaluation.json``: the fixed-protocol evaluation (``evaluate.py``, its own envs) of the policy
+  before and after training, mean action and sampled, per terrain type: flat fields
+  ``speed_ratio_flat``, ``survival_rough``, ... (mean action; ``..._sampled`` for samples), and
+  the nested before/after results.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
-from stages.train.evaluate import Evaluation, evaluate
+from stages.train.evaluate import EvalEnvs, Evaluation
 from stages.train.runner import TrainRunner
 
 TERRAIN = "artifacts/terrain_gen/terrain.npz"
@@ -60,10 +62,20 @@ def select_tiles(src: Path, dst: Path, types: tuple[str, ...], max_row: int | No
     return table.num_rows
 
 
-def deploy_metadata(cfg: TrainConfig) -> dict:
+def command_envelope(env: ParkourEnv) -> dict[str, list[float]]:
+    """The velocity commands the policy was trained on (the curriculum's ranges when it stopped)."""
+    cc = env.cfg.commands
+    ranges = cc.ranges(env.command_level)
+    return {"lin_vel_x": list(ranges["lin_vel_x"]), "lin_vel_y": list(ranges["lin_vel_y"]),
+            "yaw_rate": list(ranges["yaw_rate"]), "goal_speed_max": float(cc.lin_vel_x[1]),
+            "stand_threshold": float(cc.stand_threshold), "curriculum_level": float(env.command_level)}
+
+
+def deploy_metadata(cfg: TrainConfig, env: ParkourEnv) -> dict:
     """What the robot side needs besides the network, at full float precision (FACTS §8)."""
     a = g1.ACTUATORS
     return {
+        "command_envelope": command_envelope(env),
         "joint_names": list(g1.JOINT_NAMES),
         "kp": a.kp.tolist(), "kd": a.kd.tolist(), "effort_limit": a.effort_limit.tolist(),
         "action_scale": a.action_scale.tolist(), "default_joint_pos": g1.DEFAULT_JOINT_POS.tolist(),
@@ -75,11 +87,15 @@ def deploy_metadata(cfg: TrainConfig) -> dict:
     }
 
 
-def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: str) -> ParkourEnv:
-    """The training env of ``cfg`` on terrain_gen's heightfield and the selected tiles."""
+def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: str,
+              motions: Path | None = None) -> ParkourEnv:
+    """The training env of ``cfg`` on terrain_gen's heightfield and the selected tiles (reference-state
+    init from ``motions`` when the config asks for it)."""
     env_cfg = to_dict(cfg.env)
     env_cfg.update(seed=seed, device=device)
     env_cfg["terrain"].update(heightfield=str(terrain), tiles=str(tiles))
+    if cfg.env.reference_init.probability > 0 and env_cfg["reference_init"]["motions"] is None:
+        env_cfg["reference_init"]["motions"] = str(motions)
     return ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
 
 
@@ -92,7 +108,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
 
     tiles = ctx.out("train_tiles.parquet")
     n_tiles = select_tiles(ctx.dep(TILES), tiles, cfg.terrain_types, cfg.max_row)
-    env = build_env(cfg, ctx.dep(TERRAIN), tiles, seed=cfg.seed + rank, device=device)
+    env = build_env(cfg, ctx.dep(TERRAIN), tiles, seed=cfg.seed + rank, device=device, motions=ctx.dep(MOTIONS))
     print(f"train: {cfg.env.num_envs} envs on {n_tiles} tiles, actor {cfg.model.actor}, "
           f"{cfg.iterations} iterations x {cfg.num_steps_per_env} steps", flush=True)
 
@@ -115,45 +131,53 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         print(f"train: resumed from {cfg.resume_from} at iteration {resume_it}", flush=True)
     if rank == 0:
         train_cfg["logger"]["first_iteration"] = resume_it
-    before = _evaluate(env, runner, cfg, f"iteration {resume_it}") if rank == 0 else {}
+    ev = cfg.evaluation
+    # The training env's config (its terrain and tiles), with the protocol's overrides, in envs of its own.
+    evals = EvalEnvs(env.cfg, tiles, ev.rows, ev.episodes, ev.steps, ev.speed, ev.seed, ev.flat) \
+        if rank == 0 and ev.steps else None
+    before = _evaluate(evals, runner, cfg, f"iteration {resume_it}")
     runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
     if rank != 0:
         env.close()
         return
-    after = _evaluate(env, runner, cfg, f"iteration {runner.current_learning_iteration}")
+    after = _evaluate(evals, runner, cfg, f"iteration {runner.current_learning_iteration}")
     env.close()
+    if evals is not None:
+        evals.close()
     # Written even when the evaluation is off: it is a declared out of the stage.
-    report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, cfg.evaluation.steps)
+    report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, ev.steps)
     ctx.out("evaluation.json").write_text(json.dumps(report, indent=1))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
-    export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg))
+    export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg, env))
     _summary(metrics)
 
 
-def _evaluate(env: ParkourEnv, runner: TrainRunner, cfg: TrainConfig, when: str) -> dict[str, Evaluation]:
+def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, when: str) -> dict[str, Evaluation]:
     """Run the fixed-protocol evaluation in every configured mode and print it."""
-    if not cfg.evaluation.steps:
+    if evals is None:
         return {}
     out = {}
     for mode in cfg.evaluation.modes:
-        e = evaluate(env, runner.alg.get_policy(), cfg.evaluation.steps, stochastic=mode == "stochastic")
+        e = evals.evaluate(runner.alg.get_policy(), stochastic=mode == "stochastic")
         out[mode] = e
-        print(f"train: evaluation at {when} ({mode}, {e.num_envs} envs x {e.steps} steps): episode length "
-              f"{e.episode_length_steps:.1f} steps, fell {e.fall_fraction:.0%}, tracking {e.tracking_vel:.3f}", flush=True)
+        for name, r in e.types.items():
+            print(f"train: evaluation at {when} ({mode}) {name:20s} survival {r.survival:.0%}  speed ratio "
+                  f"{r.speed_ratio:.2f}  yaw-rate error {r.yaw_rate_error:.2f}  tracking {r.tracking:.3f}  "
+                  f"distance {r.distance:.1f} m  ({r.episodes} episodes)", flush=True)
     return out
 
 
 def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int,
                        steps: int) -> dict:
-    """evaluation.json: each mode before and after training, and the after/before ratios (no modes if steps is 0)."""
+    """evaluation.json: flat after-training fields (mean action, and ``_sampled``), then before/after in full."""
     report: dict = {"first_iteration": first, "last_iteration": last, "steps": steps}
-    for mode, b in before.items():
-        a = after[mode]
-        report[mode] = {"before": asdict(b), "after": asdict(a),
-                        "ratio_episode_length": a.episode_length_steps / b.episode_length_steps,
-                        "ratio_tracking_vel": a.tracking_vel / b.tracking_vel if b.tracking_vel > 0 else None}
+    for mode, a in after.items():
+        report |= a.flat("" if mode == "deterministic" else "_sampled")
+    for mode, a in after.items():
+        report[mode] = {"before": {k: asdict(v) for k, v in before[mode].types.items()},
+                        "after": {k: asdict(v) for k, v in a.types.items()}}
     return report
 
 
