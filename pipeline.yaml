@@ -80,6 +80,8 @@ profiles:
         num_envs: 384
         observations: {noise: false}
         randomization: {pushes: false, joint_offsets: false}
+        commands: {velocity_fraction: 0.7}
+        reference_init: {probability: 0.2}
       ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
       prediction: {loss_coef: 0.01}
       amp: {hidden_dims: [256, 128], loss_coef: 0.005}

@@ -28,18 +28,24 @@ Usage: python benchmarks/train_iteration.py [--repeats 5] [--set env.num_envs=38
 
 from __future__ import annotations
 
-import argparse
-import json
-import statistics
-import sys
-import tempfile
-import time
-from collections import defaultdict
-from contextlib import contextmanager
-from pathlib import Path
+import os
 
-import torch
-import yaml
+# As stages/train/__init__.py sets for the stage (it must precede torch's import): passive OpenMP
+# workers, which sleep between torch ops instead of spinning on the cores MuJoCo's threads need.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import statistics  # noqa: E402
+import sys  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from collections import defaultdict  # noqa: E402
+from contextlib import contextmanager  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import torch  # noqa: E402
+import yaml  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
