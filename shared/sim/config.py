@@ -424,14 +424,12 @@ class ReferenceInitConfig:
     """Reference-state initialisation from motion_retarget's motions.parquet."""
 
     motions: Path | None = None
-    """Path of motions.parquet; None disables reference-state init."""
+    """Path of motions.parquet (the train stage fills in its dependency); required when probability > 0."""
     probability: float = 0.0
     """Share of resets that start from a random reference frame."""
 
     def __post_init__(self) -> None:
         require(0.0 <= self.probability <= 1.0, "probability", f"must be in [0, 1], got {self.probability}")
-        require(self.probability == 0.0 or self.motions is not None, "motions",
-                "reference-state init needs a motions.parquet path")
 
 
 @dataclass

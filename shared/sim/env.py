@@ -175,8 +175,11 @@ class ParkourEnv(VecEnv):
         self.unstable_total = 0
         """Envs reset because their physics failed, since construction."""
         self.metrics = EpisodeMetrics(n, len(self.tiles.type_names), self.tiles.num_rows, dev)
-        self.ref_states = (ReferenceStates(cfg.reference_init.motions, dev)
-                           if cfg.reference_init.motions is not None and cfg.reference_init.probability > 0 else None)
+        ri = cfg.reference_init
+        if ri.probability > 0 and ri.motions is None:
+            raise ValueError("env.reference_init.motions: reference-state init (probability "
+                             f"{ri.probability}) needs a motions.parquet path")
+        self.ref_states = ReferenceStates(ri.motions, dev) if ri.probability > 0 else None
         self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
                                          cfg.observations.height_scan.resolution, dev)
         self.depth_camera = DepthCamera(cfg.depth, self.hmap, n, g, dev, cfg.nthread) if cfg.depth.enabled else None
