@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from test_train_env import _balance_actions, make_env
+from test_sim_env import _balance_actions, make_env
 
 from stages.train.evaluate import evaluate
 
@@ -19,7 +19,7 @@ class ZeroPolicy(torch.nn.Module):
 
 
 class BalancePolicy(torch.nn.Module):
-    """The hand-written stance controller of test_train_env, which stands for 5 s on flat ground."""
+    """The hand-written stance controller of test_sim_env, which stands for 5 s on flat ground."""
 
     def __init__(self, action_scale: torch.Tensor) -> None:
         super().__init__()
