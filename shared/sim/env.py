@@ -170,11 +170,17 @@ class ParkourEnv(VecEnv):
                            if cfg.reference_init.motions is not None and cfg.reference_init.probability > 0 else None)
         self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
                                          cfg.observations.height_scan.resolution, dev)
-        self.depth_camera = DepthCamera(cfg.depth, self.hmap, n, g, dev, cfg.nthread) if cfg.depth.enabled else None
+        depth_gen = (torch.Generator(device=dev).manual_seed(cfg.seed + 1) if cfg.depth.noise.own_generator else g)
+        self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread) if cfg.depth.enabled
+                             else None)
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None
         """Optional ``recording.EpisodeRecorder`` fed every step."""
+        self.step_observer = None
+        """Optional ``observer(env, outcome)`` called every step before any env resets; ``outcome`` holds
+        "state" (MdpState), "terminated", "time_out", "unstable", "near", "final_goal" [N] bool and
+        "tracking_vel" [N] (distill_eval's per-episode metrics read the last step of an episode here)."""
         self._depth_image: torch.Tensor | None = None
         self._step_count = 0
 
@@ -294,6 +300,9 @@ class ParkourEnv(VecEnv):
         self._update_commands(base_xy, yaw_of(s.base_quat))
         s.command = self.command  # the observation carries the command for the next decision
         self._push()
+        if self.step_observer is not None:
+            self.step_observer(self, {"state": s, "terminated": terminated, "time_out": time_out, "unstable": unstable,
+                                      "near": near, "final_goal": final, "tracking_vel": track})
 
         amp_terminal = observations.amp_frame(s)
         amp_terminal = torch.where(unstable[:, None], self.amp_history.buf[:, -1], amp_terminal)
