@@ -188,13 +188,26 @@ class DepthNoiseConfig:
     """Half-width (rad) of the camera pitch/yaw/roll error, times level (~2 deg)."""
     level: float = 1.0
     """Global strength of all enabled noise models (0 = clean)."""
+    # The models below are off by default (training does not use them); distill_eval sweeps them.
+    latency_frames: int = 1
+    """Frames (20 ms each at 50 Hz) a delayed episode lags behind; > 1 models 40-150 ms latency."""
+    frozen_prob: float = 0.0
+    """Probability per step (times level) that the camera delivers no new frame (the last image repeats)."""
+    extra_blur_sigma: float = 0.0
+    """Sigma (px, times level) of a Gaussian blur applied after the standard k3 one (defocus, motion)."""
+    range_noise: float = 0.0
+    """Stereo-like range-dependent noise: N(0, (range_noise * level * d^2)^2) metres at depth d (1/m)."""
+    own_generator: bool = False
+    """Draw the depth noise from a generator of its own (seeded ``seed + 1``), so that changing a noise
+    setting changes nothing but the depth input (evaluation); False shares the env's generator."""
 
     def __post_init__(self) -> None:
         for k in ("gaussian_std", "dropout_prob", "edge_prob", "edge_threshold", "latency_prob",
-                  "pose_jitter_pos", "pose_jitter_rot", "level"):
+                  "pose_jitter_pos", "pose_jitter_rot", "level", "frozen_prob", "extra_blur_sigma", "range_noise"):
             require(getattr(self, k) >= 0, k, f"must be >= 0, got {getattr(self, k)}")
-        for k in ("dropout_prob", "edge_prob", "latency_prob"):
+        for k in ("dropout_prob", "edge_prob", "latency_prob", "frozen_prob"):
             require(getattr(self, k) <= 1, k, f"must be <= 1, got {getattr(self, k)}")
+        require(1 <= self.latency_frames <= 16, "latency_frames", f"must be in [1, 16], got {self.latency_frames}")
 
 
 @dataclass

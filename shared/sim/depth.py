@@ -69,6 +69,14 @@ class DepthCamera:
         """[N, 1, rows, cols] the last processed frame."""
         self.raw = torch.full((n, 1, rows, cols), cfg.far, device=device)
         """[N, 1, rows, cols] the last clean ray-cast depth (m), before noise and processing."""
+        nz = cfg.noise
+        self.post = nz.level > 0 and (nz.latency_frames > 1 or nz.frozen_prob > 0 or nz.extra_blur_sigma > 0)
+        """Whether the evaluation-strength models (multi-frame latency, frozen frames, extra blur) run
+        after the kernel; off, the image is exactly the training pipeline's."""
+        self.frames = torch.ones(n, nz.latency_frames, 1, rows, cols, device=device) if self.post else None
+        """[N, K, 1, rows, cols] the last K undelayed images, oldest first (post path only)."""
+        self.last_output = torch.ones(n, 1, rows, cols, device=device)
+        """[N, 1, rows, cols] the image the policy saw last step (frozen frames repeat it)."""
         # compile (or load from numba's cache) now, so that the first step is not a JIT compile
         self._cast(np.zeros((1, 3)), np.eye(3)[None])
         one = np.ones((1, rows, cols), np.float32)
@@ -116,6 +124,8 @@ class DepthCamera:
         self.raw = raw
         n, (rows, cols) = len(raw), self.shape
         level = nz.level
+        if nz.range_noise > 0 and level > 0:  # stereo: the error grows with the square of the range
+            raw = raw + nz.range_noise * level * raw.square() * torch.randn(raw.shape, generator=g, device=raw.device)
         edge_p = min(nz.edge_prob * level, 1.0) if nz.edge_artifacts else 0.0
         drop_p = min(nz.dropout_prob * level, 1.0) if nz.dropout else 0.0
         std = nz.gaussian_std * level if nz.gaussian else 0.0
@@ -126,9 +136,40 @@ class DepthCamera:
         delayed = self.delayed if fresh is None else self.delayed & ~fresh  # all False without latency
         previous = self.previous.cpu()
         out = np.empty((n, rows, cols), np.float32)
+        # the post path does the latency itself (K frames), so the kernel's 1-frame latency is off there
+        kernel_delayed = torch.zeros_like(delayed) if self.post else delayed
         with numba_threads(self.threads):
             process_depth(raw.cpu().numpy()[:, 0], uniform.cpu().numpy(), normal.cpu().numpy(), float(edge_p),
                           float(nz.edge_threshold), float(drop_p), float(std), float(cfg.near), float(cfg.far),
-                          bool(cfg.blur), delayed.cpu().numpy(), previous.numpy()[:, 0], out)
+                          bool(cfg.blur), kernel_delayed.cpu().numpy(), previous.numpy()[:, 0], out)
         self.previous = previous.to(raw.device)
-        return torch.from_numpy(out).to(raw.device)[:, None]
+        image = torch.from_numpy(out).to(raw.device)[:, None]  # [N, 1, rows, cols]
+        if self.post:
+            image = self._post_process(image, delayed, fresh)
+        self.last_output = image
+        return image
+
+    def _post_process(self, image: torch.Tensor, delayed: torch.Tensor, fresh: torch.Tensor | None) -> torch.Tensor:
+        """Extra blur, K-frame latency and frozen frames of processed images [N, 1, rows, cols]."""
+        nz, g, n = self.cfg.noise, self.generator, len(image)
+        if nz.extra_blur_sigma > 0:
+            image = gaussian_blur(image, nz.extra_blur_sigma * nz.level)
+        new = torch.zeros(n, dtype=torch.bool, device=image.device) if fresh is None else fresh
+        self.frames[new] = image[new, None].expand(-1, self.frames.shape[1], -1, -1, -1)
+        out = torch.where(delayed[:, None, None, None], self.frames[:, 0], image)
+        self.frames = torch.cat([self.frames[:, 1:], image[:, None]], dim=1)
+        if nz.frozen_prob > 0:
+            frozen = (torch.rand(n, generator=g, device=image.device) < min(nz.frozen_prob * nz.level, 1.0)) & ~new
+            out = torch.where(frozen[:, None, None, None], self.last_output, out)
+        return out
+
+
+def gaussian_blur(image: torch.Tensor, sigma: float) -> torch.Tensor:
+    """Separable Gaussian blur of [N, 1, H, W] (radius ceil(2 sigma), edges replicated)."""
+    r = max(1, math.ceil(2 * sigma))
+    x = torch.arange(-r, r + 1, dtype=image.dtype, device=image.device)
+    taps = torch.exp(-x.square() / (2 * sigma**2))
+    taps = taps / taps.sum()
+    padded = torch.nn.functional.pad(image, (r, r, r, r), mode="replicate")
+    out = torch.nn.functional.conv2d(padded, taps.view(1, 1, 1, -1))
+    return torch.nn.functional.conv2d(out, taps.view(1, 1, -1, 1))
