@@ -1,0 +1,264 @@
+"""The per-terrain evaluation protocol: episodes on a grid of (terrain type, difficulty row) cells.
+
+Its own ``ParkourEnv`` (curriculum off, no standing episodes, depth noise from its own generator),
+so evaluating never moves a training env's curriculum or metrics. Episodes run in waves of
+``num_envs``: every env of a wave is put on its cell's tile, the env generator is seeded with
+``seed + wave`` and the whole batch restarts; each env's first episode is followed until it ends
+(termination or timeout) and the next wave starts. Success: the tile's last goal reached within the
+goal radius before the timeout with no termination (the env's own rule).
+
+Per-episode metrics come from the env's ``step_observer`` (the state after the step, before the
+env resets the ones that ended), so the last step of an episode is counted too.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+
+from shared.config import build, require, to_dict
+from shared.g1 import ACTUATORS, SOFT_JOINT_LOWER, SOFT_JOINT_UPPER
+from shared.sim import EnvConfig, ParkourEnv
+from shared.sim import terminations as term
+from shared.sim.tiles import TileTable, flat_grid, load_tiles
+
+Policy = Callable[[TensorDict], torch.Tensor]
+"""observations (TensorDict [N]) -> actions [N, 29] (the deployment form: the mean action)."""
+
+CAUSES = ("none", "timeout", "torso_contact", "tilt", "base_low", "out_of_bounds", "unstable")
+"""Termination causes, in the order they are attributed when several fire on one step."""
+
+EDGE_HEIGHT = 0.05
+"""A foot counts as on a terrain edge when the terrain under its sole varies by more than this (m)."""
+EDGE_RADIUS = 0.08
+"""Half-size (m) of the square under a foot that is checked for an edge (about the sole's half-length)."""
+TORQUE_LIMIT_FRACTION = 0.99
+"""A torque at or above this share of the joint's effort limit counts as a torque-limit hit."""
+PATH_EVERY = 5
+"""Base xy is kept every this many control steps (10 Hz) for the trajectory plots."""
+
+
+@dataclass
+class Protocol:
+    """Which cells, how many episodes, how long, which seed."""
+
+    episodes: int = 8
+    """Episodes per (type, row) cell."""
+    types: tuple[str, ...] = ()
+    """Terrain types to evaluate (empty: every type of the tile table)."""
+    rows: tuple[int, ...] = ()
+    """Difficulty rows to evaluate (empty: every row)."""
+    episode_length_s: float = 20.0
+    """Timeout (s) of an evaluation episode."""
+    num_envs: int = 64
+    """Envs stepped together (episodes of a wave)."""
+    seed: int = 0
+    """Seed of wave 0 (wave w uses seed + w)."""
+
+    def __post_init__(self) -> None:
+        require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
+        require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
+        require(all(r >= 0 for r in self.rows), "rows", f"must be >= 0, got {list(self.rows)}")
+
+
+@dataclass
+class Cell:
+    """One (type, row) cell of the grid and the tile it spawns on."""
+
+    type: str
+    row: int
+    col: int
+    tile: int
+
+
+def eval_env_config(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str, Any], num_envs: int,
+                    nthread: int = 0) -> EnvConfig:
+    """The evaluation env's config: the training env's, with the protocol's overrides and a noise setting."""
+    cfg = copy.deepcopy(env_cfg)
+    cfg.update(num_envs=num_envs, seed=protocol.seed, nthread=nthread)
+    cfg.setdefault("curriculum", {})["enabled"] = False
+    cfg.setdefault("commands", {})["standing_fraction"] = 0.0
+    cfg.setdefault("terminations", {})["episode_length_s"] = protocol.episode_length_s
+    depth = cfg.setdefault("depth", {})
+    depth["noise"] = {**depth.get("noise", {}), **noise, "own_generator": True}
+    return build(EnvConfig, cfg, "distill_eval.env")
+
+
+def grid_cells(tiles: TileTable, protocol: Protocol) -> list[Cell]:
+    """The (type, row) cells of the protocol that the tile table has; an unknown type or row raises."""
+    names = tiles.type_names
+    unknown = [t for t in protocol.types if t not in names]
+    if unknown:
+        raise ValueError(f"distill_eval.types: unknown terrain type(s) {unknown} (the tiles have {list(names)})")
+    bad_rows = [r for r in protocol.rows if r >= tiles.num_rows]
+    if bad_rows:
+        raise ValueError(f"distill_eval.rows: row(s) {bad_rows} beyond the tiles' {tiles.num_rows} rows")
+    types = protocol.types or names
+    rows = protocol.rows or tuple(range(tiles.num_rows))
+    cells = []
+    for t in types:
+        col = int(tiles.col[tiles.type_id == names.index(t)][0])
+        for r in rows:
+            tile = int(tiles.grid[r, col])
+            if tile >= 0:
+                cells.append(Cell(t, int(r), col, tile))
+    if not cells:
+        raise ValueError(f"distill_eval: no tile in types {list(types)} x rows {list(rows)}")
+    return cells
+
+
+class _EpisodeTracker:
+    """Per-env sums of the first episode of each env in a wave, fed by the env's step observer."""
+
+    def __init__(self, env: ParkourEnv):
+        n, dev = env.num_envs, env.device
+        z = lambda dtype=torch.float32: torch.zeros(n, dtype=dtype, device=dev)  # noqa: E731
+        self.running = torch.ones(n, dtype=torch.bool, device=dev)
+        self.steps, self.near, self.track, self.path = z(), z(), z(), z()
+        self.edge_contacts, self.joint_limit_hits, self.torque_limit_hits = z(), z(), z()
+        self.goals = z(torch.long)
+        self.success = z(torch.bool)
+        self.time_to_goal = torch.full((n,), math.nan, device=dev)
+        self.cause = z(torch.long)
+        self.prev_xy = env.backend.state("qpos")[:, :2].float().clone()
+        self.xy: list[torch.Tensor] = [self.prev_xy.clone()]
+        self.soft_lower = torch.as_tensor(SOFT_JOINT_LOWER, dtype=torch.float32, device=dev)
+        self.soft_upper = torch.as_tensor(SOFT_JOINT_UPPER, dtype=torch.float32, device=dev)
+        self.effort = torch.as_tensor(ACTUATORS.effort_limit, dtype=torch.float32, device=dev)
+        r = EDGE_RADIUS
+        self.edge_offsets = torch.tensor([[0, 0], [r, 0], [-r, 0], [0, r], [0, -r], [r, r], [-r, -r], [r, -r],
+                                          [-r, r]], dtype=torch.float32, device=dev)  # [P, 2]
+
+    def __call__(self, env: ParkourEnv, out: dict[str, Any]) -> None:
+        s, run = out["state"], self.running
+        if not run.any():
+            return
+        f = run.float()
+        self.steps += f
+        self.near += f * out["near"].float()
+        self.track += f * out["tracking_vel"]
+        xy = s.base_pos[:, :2]
+        self.path += f * (xy - self.prev_xy).norm(dim=-1)
+        self.prev_xy = xy.clone()
+        feet = env.backend.derived("xpos")[:, env.foot_ids, :2].float()  # [N, 2, 2]
+        ground = env.hmap.height_at(feet[:, :, None, :] + self.edge_offsets)  # [N, 2, P]
+        on_edge = (ground.amax(-1) - ground.amin(-1)) > EDGE_HEIGHT
+        self.edge_contacts += f * (on_edge & s.foot_contact).sum(-1).float()
+        q = s.joint_pos
+        self.joint_limit_hits += f * ((q < self.soft_lower) | (q > self.soft_upper)).any(-1).float()
+        self.torque_limit_hits += f * (s.torques.abs() >= TORQUE_LIMIT_FRACTION * self.effort).any(-1).float()
+        num_goals = env.tiles.num_goals[env.tile]
+        reached = torch.where(env.goal_reached, num_goals, env.goal_index)
+        self.goals = torch.where(run, torch.maximum(self.goals, reached), self.goals)
+        first = run & env.goal_reached & self.time_to_goal.isnan()
+        self.time_to_goal = torch.where(first, self.steps * env.dt, self.time_to_goal)
+        if int(self.steps.max()) % PATH_EVERY == 0:
+            self.xy.append(torch.where(run[:, None], xy, self.xy[-1]))
+
+        terminated, time_out, unstable = out["terminated"], out["time_out"], out["unstable"]
+        cause = torch.zeros_like(self.cause)
+        tc = env.cfg.terminations
+        checks = [(time_out, 1),
+                  (term.out_of_bounds(env.hmap.inside(xy, env.cfg.terrain.border_margin)), 5),
+                  (term.base_too_low(s.base_pos[:, 2], s.terrain_height, tc.min_base_height), 4),
+                  (term.bad_orientation(s.projected_gravity, tc.max_tilt), 3),
+                  (term.torso_contact(s.contact_force[:, env.terminal_ids], tc.contact_force_threshold)
+                   if tc.torso_contact else torch.zeros_like(run), 2),
+                  (unstable, 6)]
+        for hit, code in checks:  # later checks win: torso contact over tilt over height, unstable over all
+            cause = torch.where(hit, torch.full_like(cause, code), cause)
+        ended = run & (terminated | time_out | unstable)
+        self.cause = torch.where(ended, cause, self.cause)
+        self.success = torch.where(ended, env.goal_reached & ~terminated & ~unstable, self.success)
+        self.running = run & ~ended
+
+
+def rollout(env: ParkourEnv, policy: Policy, cells: list[Cell], episodes: int, seed: int,
+            on_wave: Callable[[int, int], None] | None = None) -> list[dict[str, Any]]:
+    """Run ``episodes`` per cell on ``env``; one dict of metrics per episode (cell order, then episode)."""
+    n = env.num_envs
+    jobs = [(c, e) for c in cells for e in range(episodes)]  # [(cell, episode index)]
+    records: list[dict[str, Any]] = []
+    waves = math.ceil(len(jobs) / n)
+    for w in range(waves):
+        batch = jobs[w * n:(w + 1) * n]
+        # unused slots of the last wave repeat the first job (simulated, not recorded)
+        slots = batch + [batch[0]] * (n - len(batch))
+        env.col[:] = torch.tensor([c.col for c, _ in slots], device=env.device)
+        env.level[:] = torch.tensor([c.row for c, _ in slots], device=env.device)
+        env.generator.manual_seed(seed + w)
+        if env.depth_camera is not None and env.depth_camera.generator is not env.generator:
+            env.depth_camera.generator.manual_seed(seed + w + 1_000_003)
+        obs = env.reset()
+        tile = env.tile.clone()
+        tracker = _EpisodeTracker(env)
+        env.step_observer = tracker
+        try:
+            with torch.inference_mode():
+                for _ in range(env.max_episode_length):
+                    obs, *_ = env.step(policy(obs).to(env.device))
+                    if not tracker.running.any():
+                        break
+        finally:
+            env.step_observer = None
+        records += _records(env, tracker, batch, tile, seed + w)
+        if on_wave is not None:
+            on_wave(w + 1, waves)
+    env.reset()  # leave no half-evaluated episode behind
+    return records
+
+
+def _records(env: ParkourEnv, t: _EpisodeTracker, batch: list[tuple[Cell, int]], tile: torch.Tensor,
+             wave_seed: int) -> list[dict[str, Any]]:
+    steps = t.steps.clamp(min=1)
+    xy = torch.stack(t.xy, dim=1).cpu()  # [N, K, 2]
+    out = []
+    for i, (cell, ep) in enumerate(batch):
+        if int(tile[i]) != cell.tile:
+            raise RuntimeError(f"env {i} spawned on tile {int(tile[i])}, expected {cell.tile} ({cell.type} row {cell.row})")
+        out.append({
+            "terrain_type": cell.type, "row": cell.row, "difficulty": float(env.tiles.difficulty[cell.tile]),
+            "episode": ep, "seed": wave_seed, "env_slot": i,
+            "success": bool(t.success[i]), "goals_reached": int(t.goals[i]),
+            "num_goals": int(env.tiles.num_goals[cell.tile]),
+            "target_near_ratio": float(t.near[i] / steps[i]), "tracking_vel": float(t.track[i] / steps[i]),
+            "distance": float(t.path[i]), "time_to_goal": float(t.time_to_goal[i]),
+            "duration_s": float(t.steps[i] * env.dt), "termination": CAUSES[int(t.cause[i])],
+            "edge_contacts_per_step": float(t.edge_contacts[i] / steps[i]),
+            "joint_limit_hits": int(t.joint_limit_hits[i]), "torque_limit_hits": int(t.torque_limit_hits[i]),
+            "path_x": xy[i, :, 0].tolist(), "path_y": xy[i, :, 1].tolist(),
+        })
+    return out
+
+
+@dataclass
+class EvalRun:
+    """An evaluation env built for one noise setting, with its cells."""
+
+    env: ParkourEnv
+    cells: list[Cell] = field(default_factory=list)
+
+
+def make_eval_env(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str, Any], nthread: int = 0) -> EvalRun:
+    """Build the evaluation env (sized to the protocol's episode count, at most ``num_envs``) and its cells."""
+    cfg = eval_env_config(env_cfg, protocol, noise, 1, nthread)
+    tc = cfg.terrain
+    if tc.heightfield is None:
+        tiles = flat_grid(tc.flat_rows, tc.flat_cols, tc.tile_size, tc.flat_resolution, tc.flat_goal_distance)[1]
+    else:
+        tiles = load_tiles(tc.tiles)
+    cells = grid_cells(tiles, protocol)
+    n = min(protocol.num_envs, len(cells) * protocol.episodes)
+    return EvalRun(ParkourEnv(eval_env_config(env_cfg, protocol, noise, n, nthread)), cells)
+
+
+def protocol_dict(p: Protocol) -> dict[str, Any]:
+    """The protocol as plain data (for the table's metadata)."""
+    return to_dict(p)

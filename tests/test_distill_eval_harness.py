@@ -1,0 +1,171 @@
+"""The per-terrain evaluation harness (shared/evaluation): truth tests with scripted policies."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+import yaml
+from scripted_policies import ScriptedWalker, ZeroPolicy
+
+from shared.config import build
+from shared.evaluation import Protocol, make_eval_env, parse_setting, rollout
+from shared.evaluation.policies import OnnxPolicy, TorchPolicy
+from shared.models import ParkourFormerActor, export_onnx
+from shared.sim import EnvConfig, ParkourEnv
+
+torch.set_num_threads(1)
+
+QUIET = {"randomization": {k: False for k in ("friction", "base_mass", "base_com", "pd_gains", "joint_offsets",
+                                              "pushes", "actuator_delay")} | {"reset_joint_pos": 0.0,
+                                                                              "reset_base_vel": 0.0},
+         "observations": {"noise": False}, "terrain": {"spawn_xy_noise": 0.0, "spawn_yaw_noise": 0.0}}
+
+
+@pytest.fixture(scope="module")
+def smoke_terrain(tmp_path_factory) -> dict:
+    """terrain_gen's smoke terrain (2 rows: gaps 0.1 m and 0.7 m wide), heightfield and tiles only."""
+    from pathlib import Path
+
+    from stages.terrain_gen.bake import bake
+    from stages.terrain_gen.config import TerrainGenConfig
+    from stages.terrain_gen.tile_table import write_tiles
+
+    root = Path(__file__).resolve().parents[1]
+    params = yaml.safe_load((root / "pipeline.yaml").read_text())["profiles"]["smoke"]["terrain_gen"]
+    cfg = build(TerrainGenConfig, params, "terrain_gen")
+    out = tmp_path_factory.mktemp("terrain")
+    baked = bake(cfg)
+    baked.heightfield.save(out / "terrain.npz")
+    write_tiles(baked, cfg, out / "tiles.parquet")
+    return {"heightfield": str(out / "terrain.npz"), "tiles": str(out / "tiles.parquet")}
+
+
+def _env_cfg(**terrain) -> dict:
+    return QUIET | {"terrain": QUIET["terrain"] | terrain}
+
+
+def test_walker_succeeds_on_flat_and_narrow_gaps_and_fails_on_wide_gaps(smoke_terrain) -> None:
+    p = Protocol(episodes=2, episode_length_s=20.0, num_envs=4, types=("gaps_crossing",))
+    run = make_eval_env(_env_cfg(**smoke_terrain), p, {"level": 0.0}, nthread=1)
+    recs = rollout(run.env, ScriptedWalker(run.env, speed=0.8), run.cells, p.episodes, p.seed)
+    by_row = {r: [x for x in recs if x["row"] == r] for r in (0, 1)}
+    widths = {0: 0.1, 1: 0.7}  # smoke gaps by row; the walker's sole spans 0.17 m
+    assert widths[0] < 0.17 < widths[1]
+    assert all(x["success"] and x["goals_reached"] == 4 and x["termination"] == "timeout" for x in by_row[0])
+    assert all(5.0 < x["time_to_goal"] < 20.0 and x["distance"] > 7.0 for x in by_row[0])
+    assert all(not x["success"] and x["goals_reached"] == 0 for x in by_row[1])
+    assert all(x["termination"] in ("torso_contact", "tilt", "base_low") for x in by_row[1])
+    assert all(math.isnan(x["time_to_goal"]) for x in by_row[1])
+    # on the way out the robot hovers over its goal for the rest of the episode: near ratio ~ half
+    assert all(0.3 < x["target_near_ratio"] < 0.7 for x in by_row[0])
+
+    flat = make_eval_env(_env_cfg(), Protocol(episodes=1, episode_length_s=10.0, num_envs=4), {"level": 0.0}, 1)
+    recs = rollout(flat.env, ScriptedWalker(flat.env), flat.cells, 1, 0)
+    assert len(recs) == 4 and all(x["success"] for x in recs)
+    assert {(x["terrain_type"], x["row"]) for x in recs} == {("flat_0", 0), ("flat_0", 1), ("flat_1", 0), ("flat_1", 1)}
+
+
+def test_zero_policy_falls_and_scores_no_success() -> None:
+    run = make_eval_env(_env_cfg(), Protocol(episodes=2, episode_length_s=5.0, num_envs=8), {"level": 0.0}, 1)
+    recs = rollout(run.env, ZeroPolicy(), run.cells, 2, 0)
+    assert len(recs) == 8
+    assert not any(x["success"] for x in recs)
+    assert all(x["termination"] in ("torso_contact", "tilt", "base_low") for x in recs)
+    assert all(0.3 < x["duration_s"] < 3.0 for x in recs)  # it stands a moment, then tips over
+    assert all(len(x["path_x"]) == len(x["path_y"]) >= 2 for x in recs)
+
+
+def _rollout_obs(env: ParkourEnv, steps: int) -> list:
+    obs = env.reset()
+    out = [obs.clone()]
+    for _ in range(steps):
+        obs, *_ = env.step(torch.full((env.num_envs, 29), 0.05))
+        out.append(obs.clone())
+    return out
+
+
+# (edge artifacts need depth edges, which the flat grid has none of)
+@pytest.mark.parametrize("setting", ["gaussian:0.05", "latency:100", "frozen:0.5", "stereo:0.05", "blur:2",
+                                     "pose:1", "dropout:0.1"])
+def test_a_noise_setting_changes_only_the_depth_input(setting) -> None:
+    from shared.evaluation.protocol import eval_env_config
+
+    p = Protocol(episode_length_s=5.0)
+    clean = ParkourEnv(eval_env_config(_env_cfg(), p, parse_setting("clean").overrides, 2, 1))
+    noisy = ParkourEnv(eval_env_config(_env_cfg(), p, parse_setting(setting).overrides, 2, 1))
+    a, b = _rollout_obs(clean, 12), _rollout_obs(noisy, 12)
+    for x, y in zip(a, b, strict=True):
+        for group in ("policy", "critic", "amp", "height_scan"):
+            assert torch.equal(x[group], y[group]), group
+    assert torch.equal(clean.backend.state("qpos"), noisy.backend.state("qpos"))
+    assert any(not torch.equal(x["depth"], y["depth"]) for x, y in zip(a, b, strict=True))
+
+
+def test_latency_setting_shows_the_frame_from_k_steps_ago() -> None:
+    from shared.evaluation.protocol import eval_env_config
+
+    p = Protocol(episode_length_s=5.0)
+    clean = ParkourEnv(eval_env_config(_env_cfg(), p, parse_setting("clean").overrides, 1, 1))
+    late = ParkourEnv(eval_env_config(_env_cfg(), p, parse_setting("latency:100").overrides, 1, 1))
+    assert late.depth_camera.frames.shape[1] == 5  # 100 ms = 5 frames at 50 Hz
+    a, b = _rollout_obs(clean, 30), _rollout_obs(late, 30)
+    # the robot falls, so the image changes every step; the late camera shows it 5 steps behind
+    for t in range(5, 31):
+        assert torch.allclose(b[t]["depth"], a[t - 5]["depth"], atol=1e-6), t
+    assert not torch.allclose(a[30]["depth"], a[25]["depth"])
+
+
+def test_noise_setting_names_are_checked() -> None:
+    assert parse_setting("clean").overrides == {"level": 0.0}
+    assert parse_setting("latency:150").overrides["latency_frames"] == 8
+    s = parse_setting("gaussian:0.04")
+    assert s.corruption == "gaussian" and s.strength == 0.04 and s.overrides["gaussian_std"] == 0.04
+    assert s.overrides["dropout"] is False and s.overrides["latency"] is False
+    with pytest.raises(ValueError, match="unknown corruption 'fog'"):
+        parse_setting("fog:1")
+    with pytest.raises(ValueError, match="strength 'x' is not a number"):
+        parse_setting("blur:x")
+    with pytest.raises(ValueError, match="expected clean, train"):
+        parse_setting("noisy")
+
+
+def test_evaluation_leaves_the_training_env_untouched() -> None:
+    train = ParkourEnv(build(EnvConfig, _env_cfg() | {"num_envs": 4, "nthread": 1, "curriculum": {"max_init_level": 1}}))
+    for _ in range(3):
+        train.step(torch.zeros(4, 29))
+    before = (train.level.clone(), train.metrics.totals.clone(), train.metrics.counts.clone(),
+              train.episode_length_buf.clone(), train.generator.get_state().clone(), train.backend.state("qpos").clone())
+    run = make_eval_env(_env_cfg(), Protocol(episodes=1, episode_length_s=2.0, num_envs=4), {"level": 0.0}, 1)
+    recs = rollout(run.env, ZeroPolicy(), run.cells, 1, 0)
+    assert len(recs) == 4 and run.env is not train
+    after = (train.level, train.metrics.totals, train.metrics.counts, train.episode_length_buf,
+             train.generator.get_state(), train.backend.state("qpos"))
+    for x, y in zip(before, after, strict=True):
+        assert torch.equal(x, y)
+    assert not run.env.cfg.curriculum.enabled and run.env.cfg.commands.standing_fraction == 0.0
+    # and the evaluation env's own rows stayed where the protocol put them
+    assert sorted(zip(run.env.col.tolist(), run.env.level.tolist(), strict=True)) == [(0, 0), (0, 1), (1, 0), (1, 1)]
+
+
+def test_torch_and_onnx_actions_agree(tmp_path) -> None:
+    run = make_eval_env(_env_cfg(), Protocol(episodes=1, episode_length_s=2.0, num_envs=4), parse_setting(
+        "train").overrides, 1)
+    env = run.env
+    obs = env.get_observations()
+    torch.manual_seed(0)
+    actor = ParkourFormerActor(obs, {"actor": ["policy", "depth"]}, "actor", 29)
+    actor.update_normalization(obs)  # a non-trivial normaliser, which lives inside the ONNX graph
+    export_onnx(actor, tmp_path / "policy.onnx")
+    pt, ox = TorchPolicy(actor), OnnxPolicy(tmp_path / "policy.onnx")
+    worst = 0.0
+    for _ in range(10):
+        a, b = pt(obs), ox(obs)
+        assert a.shape == b.shape == (4, 29)
+        worst = max(worst, float((a - b).abs().max()))
+        obs, *_ = env.step(a)
+    assert worst < 1e-5 and float(a.abs().max()) > 1e-3
+    with pytest.raises(ValueError, match="not a loadable ONNX policy"):
+        (tmp_path / "bad.onnx").write_bytes(b"nope")
+        OnnxPolicy(tmp_path / "bad.onnx")
