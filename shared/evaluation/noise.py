@@ -50,7 +50,7 @@ def _overrides(corruption: str, s: float) -> dict[str, Any]:
         return {"pose_jitter": True, "pose_jitter_pos": 0.01 * s, "pose_jitter_rot": math.radians(3.0) * s}
     if corruption == "stereo":
         return {"range_noise": s}
-    raise ValueError(f"noise setting: unknown corruption {corruption!r} (known: {list(CORRUPTIONS)})")
+    raise ValueError(f"unknown corruption {corruption!r} (known: {list(CORRUPTIONS)})")
 
 
 @dataclass(frozen=True)
@@ -83,4 +83,8 @@ def parse_setting(name: str) -> NoiseSetting:
         raise ValueError(f"noise setting {name!r}: strength {value!r} is not a number") from None
     if not math.isfinite(s) or s < 0:
         raise ValueError(f"noise setting {name!r}: strength must be finite and >= 0, got {s}")
-    return NoiseSetting(f"{corruption}:{value}", corruption, s, _ALL_OFF | _overrides(corruption, s))
+    try:
+        overrides = _overrides(corruption, s)
+    except ValueError as exc:
+        raise ValueError(f"noise setting {name!r}: {exc}") from None
+    return NoiseSetting(f"{corruption}:{value}", corruption, s, _ALL_OFF | overrides)

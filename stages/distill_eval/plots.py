@@ -1,0 +1,91 @@
+"""Pictures from eval.parquet: success heatmap (type x row), noise-sweep curves, trajectory top views."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pyarrow as pa  # noqa: E402
+
+from shared.heightfield import Heightfield  # noqa: E402
+
+
+def success_heatmap(table: pa.Table, model: str, noise: str, types: list[str], path: Path) -> None:
+    """Success % per terrain type (rows of the picture) and difficulty row (columns)."""
+    rows = [r for r in table.select(["model", "noise", "terrain_type", "row", "success"]).to_pylist()
+            if r["model"] == model and r["noise"] == noise]
+    n_rows = max(r["row"] for r in rows) + 1
+    grid = np.full((len(types), n_rows), np.nan)
+    count = np.zeros((len(types), n_rows), int)
+    for i, t in enumerate(types):
+        for j in range(n_rows):
+            sel = [r["success"] for r in rows if r["terrain_type"] == t and r["row"] == j]
+            if sel:
+                grid[i, j], count[i, j] = 100.0 * np.mean(sel), len(sel)
+    fig, ax = plt.subplots(figsize=(1.2 + 0.8 * n_rows, 1.0 + 0.45 * len(types)))
+    im = ax.imshow(grid, vmin=0, vmax=100, cmap="RdYlGn", aspect="auto")
+    for i in range(len(types)):
+        for j in range(n_rows):
+            if count[i, j]:
+                ax.text(j, i, f"{grid[i, j]:.0f}", ha="center", va="center", fontsize=8)
+    ax.set_xticks(range(n_rows), [str(j) for j in range(n_rows)])
+    ax.set_yticks(range(len(types)), types)
+    ax.set_xlabel("difficulty row")
+    ax.set_title(f"success % ({model}, noise {noise})", fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.05)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def noise_sweep(table: pa.Table, model: str, types: list[str], path: Path) -> None:
+    """Success % vs strength, one panel per corruption, one curve per terrain type (clean as strength 0)."""
+    rows = [r for r in table.select(["model", "noise", "corruption", "strength", "terrain_type", "success"]).to_pylist()
+            if r["model"] == model]
+    corruptions = sorted({r["corruption"] for r in rows} - {"clean", "train"})
+    clean = {t: [r["success"] for r in rows if r["corruption"] == "clean" and r["terrain_type"] == t] for t in types}
+    panels = corruptions or ["train"]
+    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
+    for ax, c in zip(axes[0], panels, strict=True):
+        for t in types:
+            pts = {}
+            if clean[t]:
+                pts[0.0] = 100.0 * np.mean(clean[t])
+            for s in sorted({r["strength"] for r in rows if r["corruption"] == c}):
+                sel = [r["success"] for r in rows if r["corruption"] == c and r["strength"] == s and r["terrain_type"] == t]
+                if sel:
+                    pts[s] = 100.0 * np.mean(sel)
+            xs = sorted(pts)
+            ax.plot(xs, [pts[x] for x in xs], marker="o", ms=3, label=t)
+        ax.set_title(c, fontsize=9)
+        ax.set_xlabel("strength")
+        ax.set_ylim(-5, 105)
+    axes[0][0].set_ylabel("success %")
+    axes[0][-1].legend(fontsize=6, loc="lower left")
+    fig.suptitle(f"depth-noise sweep ({model})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def trajectories(table: pa.Table, field: Heightfield, model: str, noise: str, path: Path, per_cell: int = 4) -> None:
+    """Top view of the terrain with up to ``per_cell`` base paths per cell, green = success, red = failure."""
+    rows = [r for r in table.select(["model", "noise", "terrain_type", "row", "episode", "success", "path_x",
+                                     "path_y"]).to_pylist() if r["model"] == model and r["noise"] == noise]
+    fig, ax = plt.subplots(figsize=(8, 8 * field.size_xy[1] / field.size_xy[0] + 0.5))
+    x0, y0 = field.origin
+    sx, sy = field.size_xy
+    ax.imshow(field.heights, origin="lower", extent=(x0, x0 + sx, y0, y0 + sy), cmap="gray")
+    for r in rows:
+        if r["episode"] < per_cell:
+            ax.plot(r["path_x"], r["path_y"], color="tab:green" if r["success"] else "tab:red", lw=0.8, alpha=0.8)
+    ax.set_title(f"base paths ({model}, noise {noise}): green success, red failure", fontsize=9)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

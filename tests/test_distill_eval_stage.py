@@ -1,0 +1,134 @@
+"""The distill_eval stage: eval.parquet, tables (Wilson intervals), plots, MCAP, CLI and config errors."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pyarrow.parquet as pq
+import pytest
+import torch
+from click.testing import CliRunner
+from test_distill_eval_harness import QUIET, smoke_terrain  # noqa: F401  (fixture)
+
+from shared.config import ConfigError, build
+from shared.foxglove_mcap import read_messages
+from shared.models import MLPActor, export_onnx
+from shared.pipeline.context import StageContext
+from shared.sim import EnvConfig, ParkourEnv
+from stages.distill_eval import tables
+from stages.distill_eval.__main__ import main as cli
+from stages.distill_eval.config import DistillEvalConfig
+from stages.distill_eval.stage import TERRAIN, TILES, run
+
+torch.set_num_threads(1)
+
+
+def test_wilson_matches_a_hand_computation() -> None:
+    # 7 of 10, z = 1.96: centre (0.7 + 0.19208) / 1.38416 = 0.644492, half-width
+    # 1.96 * sqrt(0.021 + 0.009604) / 1.38416 = 0.247718 -> [0.396774, 0.892210]
+    lo, hi = tables.wilson(7, 10, z=1.96)
+    assert lo == pytest.approx(0.396774, abs=1e-6) and hi == pytest.approx(0.892210, abs=1e-6)
+    # 0 of 5: [0, z^2 / (n + z^2)] = [0, 3.8416 / 8.8416]
+    lo, hi = tables.wilson(0, 5, z=1.96)
+    assert lo == 0.0 and hi == pytest.approx(3.8416 / 8.8416, abs=1e-9)
+    assert tables.wilson(5, 5, z=1.96) == pytest.approx((1 - 3.8416 / 8.8416, 1.0))
+    m, lo, hi = tables.mean_interval([1.0, 2.0, 3.0])
+    assert m == 2.0 and hi - m == pytest.approx(tables.Z95 * 1.0 / math.sqrt(3))
+
+
+@pytest.fixture(scope="module")
+def train_run(tmp_path_factory, smoke_terrain):  # noqa: F811
+    """A train run's folder with a freshly initialised small MLP actor: train_cfg.json, checkpoint, ONNX."""
+    root = tmp_path_factory.mktemp("train")
+    env_cfg = QUIET | {"num_envs": 1, "nthread": 1}
+    env = ParkourEnv(build(EnvConfig, env_cfg))
+    torch.manual_seed(0)
+    actor = MLPActor(env.get_observations(), {"actor": ["policy", "depth"]}, "actor", 29, hidden_dims=[32, 32])
+    (root / "checkpoints").mkdir()
+    for it in (0, 2):  # the folder's newest checkpoint is picked
+        torch.save({"actor_state_dict": actor.state_dict(), "iter": it}, root / "checkpoints" / f"model_{it}.pt")
+    export_onnx(actor, root / "policy.onnx")
+    cfg = {"stage": {"env": env_cfg, "model": {"actor": "mlp"}},
+           "rsl_rl": {"actor": {"class_name": "shared.models.baselines:MLPActor", "hidden_dims": [32, 32],
+                                "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0,
+                                                     "std_type": "scalar"}},
+                      "obs_groups": {"actor": ["policy", "depth"]}}}
+    (root / "train_cfg.json").write_text(json.dumps(cfg))
+    return root
+
+
+def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terrain) -> None:  # noqa: F811
+    params = {"policies": [{"path": str(train_run / "checkpoints"), "name": "mlp_pt"},
+                           {"path": str(train_run / "policy.onnx"), "name": "mlp_onnx", "ablation": True}],
+              "protocol": {"episodes": 2, "types": ["gaps_crossing", "up_stairs"], "episode_length_s": 1.0,
+                           "num_envs": 8},
+              "noise": ["clean", "train", "gaussian:0.1"], "record_episodes": 1, "record_s": 0.4, "video": False}
+    cfg = build(DistillEvalConfig, params, "distill_eval")
+    out = tmp_path / "out"
+    ctx = StageContext.standalone("distill_eval", out, {TERRAIN: smoke_terrain["heightfield"],
+                                                        TILES: smoke_terrain["tiles"]})
+    run(cfg, ctx)
+    t = pq.read_table(out / "eval.parquet")
+    # 2 models x 3 settings x 2 types x 2 rows x 2 episodes
+    assert t.num_rows == 2 * 3 * 2 * 2 * 2
+    for col in ("model", "checkpoint_hash", "terrain_type", "row", "seed", "noise", "success", "goals_reached",
+                "target_near_ratio", "tracking_vel", "distance", "time_to_goal", "termination",
+                "edge_contacts_per_step", "joint_limit_hits", "torque_limit_hits", "path_x"):
+        assert col in t.column_names, col
+    rows = t.to_pylist()
+    assert {r["policy_file"] for r in rows if r["model"] == "mlp_pt"} == {"model_2.pt"}
+    # the checkpoint and its ONNX export act alike: same episodes, metrics to float tolerance
+    a = [r for r in rows if r["model"] == "mlp_pt"]
+    b = [r for r in rows if r["model"] == "mlp_onnx"]
+    for x, y in zip(a, b, strict=True):
+        assert (x["terrain_type"], x["row"], x["noise"], x["termination"]) == (y["terrain_type"], y["row"], y["noise"],
+                                                                                  y["termination"])
+        assert x["distance"] == pytest.approx(y["distance"], abs=1e-3)
+    md = (out / "tables.md").read_text()
+    assert "## Table 1" in md and "| mlp_pt |" in md and "## Table 3" in md and "| mlp_onnx |" in md
+    assert "gaussian:0.1" in md
+    # tables.csv holds Wilson bounds recomputed from eval.parquet
+    csv_rows = (out / "tables.csv").read_text().splitlines()
+    line = next(r for r in csv_rows if r.startswith("table1_success,mlp_pt,gaps_crossing,"))
+    sel = [r for r in a if r["noise"] == "train" and r["terrain_type"] == "gaps_crossing"]
+    k, n = sum(r["success"] for r in sel), len(sel)
+    lo, hi = tables.wilson(k, n)
+    _, _, _, value, low, high, count = line.split(",")
+    assert int(count) == n == 4 and float(value) == pytest.approx(100 * k / n)
+    assert float(low) == pytest.approx(100 * lo, rel=1e-5) and float(high) == pytest.approx(100 * hi, rel=1e-5)
+    for png in ("success_heatmap.png", "noise_sweep.png", "trajectories.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    topics = {}
+    for topic, _, msg in read_messages(out / "rollouts.mcap"):
+        topics.setdefault(topic, msg)
+    assert {"/env0/joint_states", "/env0/base", "/env0/depth", "/env0/goal", "/env1/tile"} <= set(topics)
+    assert topics["/env0/depth"].width == 32 and topics["/env0/depth"].height == 18
+    assert len(topics["/env0/joint_states"].joints) == 29
+    assert (out / "video" / "SKIPPED.txt").exists()
+
+
+def test_config_and_cli_errors_name_the_problem(tmp_path, train_run, smoke_terrain) -> None:  # noqa: F811
+    with pytest.raises(ConfigError, match="noise: noise setting 'fog:1'"):
+        build(DistillEvalConfig, {"noise": ["clean", "fog:1"]}, "distill_eval")
+    with pytest.raises(ConfigError, match="table_noise: 'train' is not in noise"):
+        build(DistillEvalConfig, {"noise": ["clean"]}, "distill_eval")
+    terrain = tmp_path / "terrain"
+    terrain.mkdir()
+    for k in ("heightfield", "tiles"):
+        src = smoke_terrain[k]
+        (terrain / src.rsplit("/", 1)[1]).write_bytes(open(src, "rb").read())
+    out = tmp_path / "cli_out"
+    r = CliRunner().invoke(cli, ["--policy", str(tmp_path / "nope.pt"), "--out", str(out), "--terrain", str(terrain)])
+    assert r.exit_code == 2 and "nope.pt: policy file does not exist" in r.output and not out.exists()
+    r = CliRunner().invoke(cli, ["--policy", str(train_run / "policy.onnx"), "--out", str(out), "--terrain",
+                                 str(terrain), "--types", "nowhere"])
+    assert r.exit_code == 2 and "unknown terrain type(s) ['nowhere']" in r.output and not out.exists()
+    assert not list(tmp_path.glob(".cli_out.*"))  # the temporary folder went away too
+    r = CliRunner().invoke(cli, ["--policy", str(train_run / "policy.onnx"), "--out", str(out), "--terrain",
+                                 str(terrain), "--types", "boxes", "--rows", "1", "--episodes", "1", "--episode-s",
+                                 "0.3", "--noise", "clean", "--noise", "latency:60", "--no-video"])
+    assert r.exit_code == 0, r.output
+    t = pq.read_table(out / "eval.parquet")
+    assert t.num_rows == 2 and set(t["noise"].to_pylist()) == {"clean", "latency:60"}
+    assert set(t["terrain_type"].to_pylist()) == {"boxes"} and set(t["row"].to_pylist()) == {1}
