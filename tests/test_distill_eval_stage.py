@@ -132,3 +132,23 @@ def test_config_and_cli_errors_name_the_problem(tmp_path, train_run, smoke_terra
     t = pq.read_table(out / "eval.parquet")
     assert t.num_rows == 2 and set(t["noise"].to_pylist()) == {"clean", "latency:60"}
     assert set(t["terrain_type"].to_pylist()) == {"boxes"} and set(t["row"].to_pylist()) == {1}
+
+
+def test_video_has_one_frame_per_two_steps_or_is_skipped_with_one_message(tmp_path, capsys) -> None:
+    import cv2
+    import numpy as np
+
+    from stages.distill_eval.recording import gl_backend, write_video
+
+    env = ParkourEnv(build(EnvConfig, QUIET | {"num_envs": 2, "nthread": 1}))
+    qpos = np.stack([env.backend.state("qpos").numpy().copy() for _ in range(10)])  # [T, N, nq]
+    qpos[:, 1, 0] += np.linspace(0, 1, 10)  # the second robot slides along x
+    ok = write_video(env.model, qpos, tmp_path / "v.mp4")
+    if gl_backend() is None:
+        assert not ok and capsys.readouterr().out.count("no offscreen GL backend") == 1
+        return
+    assert ok
+    cap = cv2.VideoCapture(str(tmp_path / "v.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
+    good, frame = cap.read()
+    assert good and frame.shape == (240, 640, 3) and frame.std() > 5  # not a blank picture

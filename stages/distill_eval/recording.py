@@ -9,6 +9,9 @@ sphere of the goal radius at the current goal. The video renders the same episod
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import mujoco
@@ -70,44 +73,30 @@ def gl_backend() -> str | None:
         code = (f"import os; os.environ['MUJOCO_GL']='{b}'; import mujoco; "
                 "m=mujoco.MjModel.from_xml_string('<mujoco/>'); mujoco.Renderer(m, 16, 16)")
         # a missing GL library can abort the process, so the probe runs in a child
-        import subprocess
-        import sys
-
         if subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=60).returncode == 0:
             return b
     return None
 
 
-def write_video(model: mujoco.MjModel, qpos: np.ndarray, path: Path, fps: int = 50, size=(480, 360)) -> bool:
-    """Render qpos [T, N, nq] (one tile per env, tracked from behind) as an mp4 grid; False if no GL backend."""
+def write_video(model: mujoco.MjModel, qpos: np.ndarray, path: Path) -> bool:
+    """Render qpos [T, N, nq] as an mp4 grid in a child process; False (and one message) if no GL backend.
+
+    MuJoCo binds its GL platform when it is first imported (from MUJOCO_GL), and this process imported
+    it long before; the child imports it with the backend found, and a GL crash cannot take the stage down.
+    """
     backend = gl_backend()
     if backend is None:
-        print("distill_eval: no offscreen GL backend (EGL or OSMesa): rollouts.mp4 skipped", flush=True)
+        print("distill_eval: no offscreen GL backend (EGL or OSMesa): the video is skipped", flush=True)
         return False
-    os.environ["MUJOCO_GL"] = backend
-    import cv2
-
-    data = mujoco.MjData(model)
-    renderer = mujoco.Renderer(model, size[1], size[0])
-    cam = mujoco.MjvCamera()
-    cam.type = mujoco.mjtCamera.mjCAMERA_TRACKING
-    cam.trackbodyid = model.body("pelvis").id
-    cam.distance, cam.elevation, cam.azimuth = 3.0, -20.0, 135.0
-    n = qpos.shape[1]
-    cols = min(n, 3)
-    rows = -(-n // cols)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (cols * size[0], rows * size[1]))
-    try:
-        for t in range(len(qpos)):
-            frame = np.zeros((rows * size[1], cols * size[0], 3), np.uint8)
-            for i in range(n):
-                data.qpos[:] = qpos[t, i]
-                mujoco.mj_forward(model, data)
-                renderer.update_scene(data, cam)
-                r, c = divmod(i, cols)
-                frame[r * size[1]:(r + 1) * size[1], c * size[0]:(c + 1) * size[0]] = renderer.render()
-            writer.write(frame[..., ::-1])
-    finally:
-        writer.release()
-        renderer.close()
+    with tempfile.TemporaryDirectory() as tmp:
+        mjb, npy = Path(tmp) / "model.mjb", Path(tmp) / "qpos.npy"
+        mujoco.mj_saveModel(model, str(mjb), None)
+        np.save(npy, qpos)
+        env = {**os.environ, "MUJOCO_GL": backend}
+        r = subprocess.run([sys.executable, "-m", "stages.distill_eval.video", str(mjb), str(npy), str(path)], env=env,
+                           capture_output=True, text=True, timeout=1800)
+    if r.returncode != 0:
+        print(f"distill_eval: video rendering failed ({backend}): {r.stderr.strip()[-400:]}; skipped", flush=True)
+        path.unlink(missing_ok=True)
+        return False
     return True
