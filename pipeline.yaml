@@ -45,6 +45,26 @@ stages:
       - artifacts/train/train_tiles.parquet
       - artifacts/train/evaluation.json
 
+  distill_eval:
+    entry: stages.distill_eval.stage:run
+    params:
+      policies: [{path: artifacts/train/checkpoints}]   # the newest checkpoint; add rows to compare models
+    deps:
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/terrain_gen/tiles.parquet
+      - artifacts/train/checkpoints
+      - artifacts/train/policy.onnx
+      - artifacts/train/train_cfg.json
+    outs:
+      - artifacts/distill_eval/eval.parquet
+      - artifacts/distill_eval/tables.md
+      - artifacts/distill_eval/tables.csv
+      - artifacts/distill_eval/success_heatmap.png
+      - artifacts/distill_eval/noise_sweep.png
+      - artifacts/distill_eval/trajectories.png
+      - artifacts/distill_eval/rollouts.mcap
+      - artifacts/distill_eval/video
+
 profiles:
   smoke:
     motion_retarget:
@@ -66,6 +86,13 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10}
+    distill_eval:
+      # the checkpoint and its ONNX export side by side (the ONNX row as an ablation: Table 3 is written too)
+      policies: [{path: artifacts/train/checkpoints, name: smoke_pt}, {path: artifacts/train/policy.onnx, name: smoke_onnx, ablation: true}]
+      protocol: {episodes: 1, episode_length_s: 1.0, num_envs: 36}
+      noise: [clean, train, "gaussian:0.1", "latency:100"]
+      record_s: 0.4
+      video: false
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL
@@ -82,6 +109,13 @@ profiles:
       ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
       prediction: {loss_coef: 0.01}
       amp: {hidden_dims: [256, 128], loss_coef: 0.005}
+    # minutes on 2 cores: the rows the cpu run trained on, 4 episodes per cell, each corruption at one
+    # strong level besides clean and the training noise
+    distill_eval:
+      protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
+      noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
+              "pose:2", "stereo:0.02"]
+      record_s: 4.0
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}
       min_kept_s: 120.0
@@ -103,3 +137,11 @@ profiles:
       save_interval: 500
       device: cuda
       env: {num_envs: 4096, backend: warp, device: cuda}
+    # >= 256 episodes per cell (Sec. 4), a 3-level sweep of every corruption
+    distill_eval:
+      protocol: {episodes: 256, num_envs: 4096}
+      noise: [clean, train, "gaussian:0.02", "gaussian:0.05", "gaussian:0.1", "dropout:0.05", "dropout:0.1",
+              "dropout:0.2", "edge:0.3", "edge:0.6", "edge:0.9", "latency:40", "latency:100", "latency:150",
+              "frozen:0.1", "frozen:0.3", "frozen:0.5", "blur:1", "blur:2", "blur:3", "pose:1", "pose:2", "pose:3",
+              "stereo:0.01", "stereo:0.02", "stereo:0.05"]
+      record_episodes: 2

@@ -125,7 +125,7 @@ def run(cfg: DistillEvalConfig, ctx: StageContext) -> None:
     rows: list[dict] = []
     first = None
     for spec in cfg.policies:
-        file = resolve_policy_file(ctx.repo_root / spec.path)
+        file = resolve_policy_file(_policy_path(spec, ctx))
         name, recs, policy, env_cfg = evaluate_policy(spec, file, cfg, terrain, tiles)
         if any(r["model"] == name for r in rows):
             raise ValueError(f"distill_eval.policies: two policies are named {name!r}; give each a name")
@@ -140,6 +140,16 @@ def run(cfg: DistillEvalConfig, ctx: StageContext) -> None:
     else:
         ctx.out("rollouts.mcap").write_bytes(b"")  # declared out; nothing was asked to be recorded
         ctx.out("video/SKIPPED.txt").write_text("record_episodes: 0\n")
+
+
+def _policy_path(spec: PolicySpec, ctx: StageContext) -> Path:
+    """A policy under artifacts/ must be a declared dep (the engine hashes it); others are repo-relative."""
+    p = Path(spec.path)
+    if p.is_absolute():
+        return p
+    if p.parts[:1] == ("artifacts",):
+        return ctx.dep(spec.path)
+    return ctx.repo_root / p
 
 
 def write_report(table: pa.Table, cfg: DistillEvalConfig, out: Path, field: Heightfield) -> None:
