@@ -74,7 +74,12 @@ def test_zero_policy_falls_and_scores_no_success() -> None:
     assert not any(x["success"] for x in recs)
     assert all(x["termination"] in ("torso_contact", "tilt", "base_low") for x in recs)
     assert all(0.3 < x["duration_s"] < 3.0 for x in recs)  # it stands a moment, then tips over
-    assert all(len(x["path_x"]) == len(x["path_y"]) >= 2 for x in recs)
+    # one 10 Hz path clock per wave: every episode's path has the same length, and the straight line
+    # from its first to its last point is no longer than the path length summed at 50 Hz
+    assert len({len(x["path_x"]) for x in recs}) == 1 and all(len(x["path_x"]) == len(x["path_y"]) >= 2 for x in recs)
+    for x in recs:
+        chord = math.hypot(x["path_x"][-1] - x["path_x"][0], x["path_y"][-1] - x["path_y"][0])
+        assert chord <= x["distance"] + 1e-4
 
 
 def _rollout_obs(env: ParkourEnv, steps: int) -> list:
@@ -169,3 +174,28 @@ def test_torch_and_onnx_actions_agree(tmp_path) -> None:
     with pytest.raises(ValueError, match="not a loadable ONNX policy"):
         (tmp_path / "bad.onnx").write_bytes(b"nope")
         OnnxPolicy(tmp_path / "bad.onnx")
+
+
+def test_the_train_setting_is_the_training_depth_pipeline() -> None:
+    """Parity: the evaluation camera under ``train`` is training's camera config and image, draw for draw."""
+    import dataclasses
+
+    from shared.evaluation.protocol import eval_env_config
+
+    train_cfg = _env_cfg() | {"num_envs": 2, "nthread": 1}  # the training noise models at their defaults
+    train = ParkourEnv(build(EnvConfig, train_cfg))
+    ev = ParkourEnv(eval_env_config(train_cfg, Protocol(), parse_setting("train").overrides, 2, 1))
+    a, b = dataclasses.asdict(train.cfg.depth), dataclasses.asdict(ev.cfg.depth)
+    assert b["noise"].pop("own_generator") and not a["noise"].pop("own_generator")
+    assert a == b and not ev.depth_camera.post
+    cam_pos = train.backend.derived("cam_xpos")[:, train.cam_id].clone()
+    cam_mat = train.backend.derived("cam_xmat")[:, train.cam_id].clone()
+    cam_pos[1, 2] -= 0.3  # a lower camera sees the ground closer: a different image per env
+    tc, ec = train.depth_camera, ev.depth_camera
+    for k in ("jitter_pos", "jitter_rot", "delayed", "previous"):
+        setattr(ec, k, getattr(tc, k).clone())
+    ec.generator.set_state(tc.generator.get_state())
+    x, y = tc.render(cam_pos, cam_mat), ec.render(cam_pos, cam_mat)
+    assert torch.equal(x, y) and not torch.equal(x[0], x[1])
+    clean = ParkourEnv(eval_env_config(train_cfg, Protocol(), parse_setting("clean").overrides, 2, 1))
+    assert not torch.equal(clean.depth_camera.render(cam_pos, cam_mat), x)  # the training noise is on

@@ -85,6 +85,7 @@ def eval_env_config(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str
     cfg.update(num_envs=num_envs, seed=protocol.seed, nthread=nthread)
     cfg.setdefault("curriculum", {})["enabled"] = False
     cfg.setdefault("commands", {})["standing_fraction"] = 0.0
+    cfg.setdefault("reference_init", {})["probability"] = 0.0  # every episode starts at the spawn, default pose
     cfg.setdefault("terminations", {})["episode_length_s"] = protocol.episode_length_s
     depth = cfg.setdefault("depth", {})
     depth["noise"] = {**depth.get("noise", {}), **noise, "own_generator": True}
@@ -127,6 +128,8 @@ class _EpisodeTracker:
         self.success = z(torch.bool)
         self.time_to_goal = torch.full((n,), math.nan, device=dev)
         self.cause = z(torch.long)
+        self.t = 0
+        """Steps since the wave started (every env's clock, running or not)."""
         self.prev_xy = env.backend.state("qpos")[:, :2].float().clone()
         self.xy: list[torch.Tensor] = [self.prev_xy.clone()]
         self.soft_lower = torch.as_tensor(SOFT_JOINT_LOWER, dtype=torch.float32, device=dev)
@@ -159,7 +162,8 @@ class _EpisodeTracker:
         self.goals = torch.where(run, torch.maximum(self.goals, reached), self.goals)
         first = run & env.goal_reached & self.time_to_goal.isnan()
         self.time_to_goal = torch.where(first, self.steps * env.dt, self.time_to_goal)
-        if int(self.steps.max()) % PATH_EVERY == 0:
+        self.t += 1
+        if self.t % PATH_EVERY == 0:
             self.xy.append(torch.where(run[:, None], xy, self.xy[-1]))
 
         terminated, time_out, unstable = out["terminated"], out["time_out"], out["unstable"]
