@@ -152,3 +152,37 @@ def test_video_has_one_frame_per_two_steps_or_is_skipped_with_one_message(tmp_pa
     assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
     good, frame = cap.read()
     assert good and frame.shape == (240, 640, 3) and frame.std() > 5  # not a blank picture
+
+
+def test_bad_policy_files_are_refused_by_name(tmp_path, train_run) -> None:
+    from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
+    from stages.distill_eval.stage import resolve_policy_file
+
+    bad = tmp_path / "run" / "checkpoints"
+    bad.mkdir(parents=True)
+    with pytest.raises(FileNotFoundError, match="no model_<iteration>.pt checkpoint"):
+        resolve_policy_file(bad)
+    (bad / "model_3.pt").write_bytes(b"truncated")
+    assert resolve_policy_file(bad) == bad / "model_3.pt"
+    with pytest.raises(FileNotFoundError, match="no train_cfg.json next to it"):
+        find_train_cfg(bad / "model_3.pt")
+    (tmp_path / "run" / "train_cfg.json").write_text("{not json")
+    with pytest.raises(ValueError, match="train_cfg.json: not valid JSON"):
+        load_train_cfg(find_train_cfg(bad / "model_3.pt"))
+    (tmp_path / "run" / "train_cfg.json").write_text(json.dumps({"stage": {}, "rsl_rl": {"actor": {}}}))
+    with pytest.raises(ValueError, match="rsl_rl: missing key 'obs_groups'"):
+        load_train_cfg(tmp_path / "run" / "train_cfg.json")
+    cfg = load_train_cfg(train_run / "train_cfg.json")
+    env = ParkourEnv(build(EnvConfig, QUIET | {"num_envs": 1, "nthread": 1}))
+    with pytest.raises(ValueError, match="model_3.pt: not a loadable checkpoint"):
+        load_checkpoint_actor(bad / "model_3.pt", cfg, env.get_observations(), 29)
+    torch.save({"critic_state_dict": {}}, bad / "model_4.pt")
+    with pytest.raises(ValueError, match="model_4.pt: no actor_state_dict"):
+        load_checkpoint_actor(bad / "model_4.pt", cfg, env.get_observations(), 29)
+    wrong = {"actor_state_dict": {"nope": torch.zeros(1)}}
+    torch.save(wrong, bad / "model_5.pt")
+    with pytest.raises(ValueError, match="actor_state_dict does not fit MLPActor"):
+        load_checkpoint_actor(bad / "model_5.pt", cfg, env.get_observations(), 29)
+    (tmp_path / "x.txt").write_text("x")
+    with pytest.raises(ValueError, match="expected a .pt checkpoint or an .onnx export"):
+        resolve_policy_file(tmp_path / "x.txt")

@@ -43,28 +43,27 @@ def success_heatmap(table: pa.Table, model: str, noise: str, types: list[str], p
 
 
 def noise_sweep(table: pa.Table, model: str, types: list[str], path: Path) -> None:
-    """Success % vs strength, one panel per corruption, one curve per terrain type (clean as strength 0)."""
-    rows = [r for r in table.select(["model", "noise", "corruption", "strength", "terrain_type", "success"]).to_pylist()
-            if r["model"] == model]
-    corruptions = sorted({r["corruption"] for r in rows} - {"clean", "train"})
-    clean = {t: [r["success"] for r in rows if r["corruption"] == "clean" and r["terrain_type"] == t] for t in types}
-    panels = corruptions or ["train"]
-    fig, axes = plt.subplots(1, len(panels), figsize=(3.2 * len(panels), 3.0), squeeze=False)
-    for ax, c in zip(axes[0], panels, strict=True):
+    """Per corruption (columns): success % (top) and mean episode length (bottom, survival) vs strength,
+    one curve per terrain type; clean is strength 0. Survival still shows a corruption's effect where
+    no episode succeeds."""
+    rows = [r for r in table.select(["model", "noise", "corruption", "strength", "terrain_type", "success",
+                                     "duration_s"]).to_pylist() if r["model"] == model]
+    corruptions = sorted({r["corruption"] for r in rows} - {"clean", "train"}) or ["train"]
+    fig, axes = plt.subplots(2, len(corruptions), figsize=(3.2 * len(corruptions), 5.6), squeeze=False)
+    for k, c in enumerate(corruptions):
         for t in types:
-            pts = {}
-            if clean[t]:
-                pts[0.0] = 100.0 * np.mean(clean[t])
-            for s in sorted({r["strength"] for r in rows if r["corruption"] == c}):
-                sel = [r["success"] for r in rows if r["corruption"] == c and r["strength"] == s and r["terrain_type"] == t]
-                if sel:
-                    pts[s] = 100.0 * np.mean(sel)
-            xs = sorted(pts)
-            ax.plot(xs, [pts[x] for x in xs], marker="o", ms=3, label=t)
-        ax.set_title(c, fontsize=9)
-        ax.set_xlabel("strength")
-        ax.set_ylim(-5, 105)
+            curves: dict[float, list[dict]] = {}
+            for r in rows:
+                if r["terrain_type"] == t and (r["corruption"] == c or r["corruption"] == "clean"):
+                    curves.setdefault(0.0 if r["corruption"] == "clean" else r["strength"], []).append(r)
+            xs = sorted(curves)
+            for ax, key, scale in ((axes[0][k], "success", 100.0), (axes[1][k], "duration_s", 1.0)):
+                ax.plot(xs, [scale * np.mean([r[key] for r in curves[x]]) for x in xs], marker="o", ms=3, label=t)
+        axes[0][k].set_title(c, fontsize=9)
+        axes[0][k].set_ylim(-5, 105)
+        axes[1][k].set_xlabel("strength")
     axes[0][0].set_ylabel("success %")
+    axes[1][0].set_ylabel("mean episode length (s)")
     axes[0][-1].legend(fontsize=6, loc="lower left")
     fig.suptitle(f"depth-noise sweep ({model})", fontsize=10)
     fig.tight_layout()
