@@ -186,3 +186,22 @@ def test_bad_policy_files_are_refused_by_name(tmp_path, train_run) -> None:
     (tmp_path / "x.txt").write_text("x")
     with pytest.raises(ValueError, match="expected a .pt checkpoint or an .onnx export"):
         resolve_policy_file(tmp_path / "x.txt")
+
+
+def test_render_model_crops_the_terrain_to_the_recorded_tiles(smoke_terrain) -> None:  # noqa: F811
+    from shared.heightfield import Heightfield
+    from shared.sim.tiles import load_tiles
+    from stages.distill_eval.recording import render_model
+
+    field = Heightfield.load(smoke_terrain["heightfield"])
+    tiles = load_tiles(smoke_terrain["tiles"])
+    env = ParkourEnv(build(EnvConfig, QUIET | {"num_envs": 1, "nthread": 1, "terrain": smoke_terrain}))
+    pick = [int(tiles.grid[1, 0]), int(tiles.grid[1, 2])]  # two tiles of row 1
+    m = render_model(field, tiles.bounds[pick].numpy(), margin=0.5)
+    assert m.nq == env.model.nq and m.nv == env.model.nv  # the env's qpos replays on it
+    ny, nx = int(m.hfield_nrow[0]), int(m.hfield_ncol[0])
+    assert ny * nx < field.shape[0] * field.shape[1] / 2
+    # it spans the picked tiles plus the margin, at the field's resolution
+    b = tiles.bounds[pick].numpy()
+    assert (nx - 1) * field.resolution >= b[:, 1].max() - b[:, 0].min() + 1.0 - 2 * field.resolution
+    assert (ny - 1) * field.resolution >= b[:, 3].max() - b[:, 2].min() + 1.0 - 2 * field.resolution

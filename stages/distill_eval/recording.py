@@ -22,6 +22,8 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 
 from shared.evaluation import Cell
+from shared.g1 import build_mujoco_spec
+from shared.heightfield import Heightfield
 from shared.evaluation.protocol import Policy
 from shared.sim import ParkourEnv
 from shared.sim.recording import EpisodeRecorder, _stamp
@@ -64,6 +66,23 @@ def record_rollouts(env: ParkourEnv, policy: Policy, cells: list[Cell], steps: i
     finally:
         env.close()
     return np.stack(qpos)
+
+
+def render_model(field: Heightfield, bounds: np.ndarray, margin: float = 1.0) -> mujoco.MjModel:
+    """The G1 model on the part of the terrain that covers the tiles ``bounds`` [K, 4] (x0, x1, y0, y1).
+
+    The renderer draws every triangle of the hfield each frame: the whole cpu grid (2.3M cells) takes
+    seconds per frame in llvmpipe, the recorded tiles' band a fraction of that. The joints are the
+    env's, so the env's qpos replays on it unchanged.
+    """
+    x0, y0 = bounds[:, 0].min() - margin, bounds[:, 2].min() - margin
+    x1, y1 = bounds[:, 1].max() + margin, bounds[:, 3].max() + margin
+    ox, oy, res = field.origin[0], field.origin[1], field.resolution
+    ny, nx = field.shape
+    i0, i1 = max(0, int((x0 - ox) / res)), min(nx, int(np.ceil((x1 - ox) / res)) + 1)
+    j0, j1 = max(0, int((y0 - oy) / res)), min(ny, int(np.ceil((y1 - oy) / res)) + 1)
+    crop = Heightfield(field.heights[j0:j1, i0:i1], res, (ox + i0 * res, oy + j0 * res))
+    return build_mujoco_spec(crop).compile()
 
 
 def gl_backend() -> str | None:

@@ -35,7 +35,7 @@ from shared.heightfield import Heightfield
 from shared.pipeline.context import StageContext
 from stages.distill_eval import plots, tables
 from stages.distill_eval.config import DistillEvalConfig, PolicySpec
-from stages.distill_eval.recording import record_rollouts, write_video
+from stages.distill_eval.recording import record_rollouts, render_model, write_video
 
 TERRAIN = "artifacts/terrain_gen/terrain.npz"
 TILES = "artifacts/terrain_gen/tiles.parquet"
@@ -179,5 +179,6 @@ def _record(cfg: DistillEvalConfig, env_cfg: dict, policy: Any, ctx: StageContex
     video = ctx.out("video/rollouts.mp4")
     if not cfg.video:
         (video.parent / "SKIPPED.txt").write_text("video: false in the stage params\n")
-    elif not write_video(run.env.model, qpos[:, : min(len(cells), 6)], video):
+    elif not write_video(render_model(run.env.field, run.env.tiles.bounds[[c.tile for c in cells[:3]]].cpu().numpy()),
+                         qpos[:, :3], video):
         (video.parent / "SKIPPED.txt").write_text("no offscreen GL backend (EGL or OSMesa) on this machine\n")
