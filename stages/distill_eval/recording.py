@@ -22,9 +22,9 @@ from foxglove_schemas_protobuf.SceneUpdate_pb2 import SceneUpdate
 from foxglove_schemas_protobuf.SpherePrimitive_pb2 import SpherePrimitive
 
 from shared.evaluation import Cell
+from shared.evaluation.protocol import Policy
 from shared.g1 import build_mujoco_spec
 from shared.heightfield import Heightfield
-from shared.evaluation.protocol import Policy
 from shared.sim import ParkourEnv
 from shared.sim.recording import EpisodeRecorder, _stamp
 
