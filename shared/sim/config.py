@@ -190,7 +190,7 @@ class DepthNoiseConfig:
     """Global strength of all enabled noise models (0 = clean)."""
     # The models below are off by default (training does not use them); distill_eval sweeps them.
     latency_frames: int = 1
-    """Frames (20 ms each at 50 Hz) a delayed episode lags behind; > 1 models 40-150 ms latency."""
+    """Frames (20 ms each at 50 Hz) a delayed episode lags behind; > 1 models 40-320 ms latency."""
     frozen_prob: float = 0.0
     """Probability per step (times level) that the camera delivers no new frame (the last image repeats)."""
     extra_blur_sigma: float = 0.0
