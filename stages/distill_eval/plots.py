@@ -75,13 +75,20 @@ def trajectories(table: pa.Table, field: Heightfield, model: str, noise: str, pa
     """Top view of the terrain with up to ``per_cell`` base paths per cell, green = success, red = failure."""
     rows = [r for r in table.select(["model", "noise", "terrain_type", "row", "episode", "success", "path_x",
                                      "path_y"]).to_pylist() if r["model"] == model and r["noise"] == noise]
-    fig, ax = plt.subplots(figsize=(8, 8 * field.size_xy[1] / field.size_xy[0] + 0.5))
     x0, y0 = field.origin
     sx, sy = field.size_xy
+    # the view spans the evaluated episodes (plus 3 m: about half a cpu tile), not the whole grid
+    px = [v for r in rows for v in r["path_x"]] or [x0, x0 + sx]
+    py = [v for r in rows for v in r["path_y"]] or [y0, y0 + sy]
+    lx = (max(x0, min(px) - 3.0), min(x0 + sx, max(px) + 3.0))
+    ly = (max(y0, min(py) - 3.0), min(y0 + sy, max(py) + 3.0))
+    fig, ax = plt.subplots(figsize=(8, min(12.0, 8 * (ly[1] - ly[0]) / (lx[1] - lx[0]) + 0.5)))
     ax.imshow(field.heights, origin="lower", extent=(x0, x0 + sx, y0, y0 + sy), cmap="gray")
     for r in rows:
         if r["episode"] < per_cell:
             ax.plot(r["path_x"], r["path_y"], color="tab:green" if r["success"] else "tab:red", lw=0.8, alpha=0.8)
+    ax.set_xlim(*lx)
+    ax.set_ylim(*ly)
     ax.set_title(f"base paths ({model}, noise {noise}): green success, red failure", fontsize=9)
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
