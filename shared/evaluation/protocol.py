@@ -85,6 +85,7 @@ def eval_env_config(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str
     cfg.update(num_envs=num_envs, seed=protocol.seed, nthread=nthread)
     cfg.setdefault("curriculum", {})["enabled"] = False
     cfg.setdefault("commands", {})["standing_fraction"] = 0.0
+    cfg["commands"]["velocity_fraction"] = 0.0  # every episode steers to its tile's goals
     cfg.setdefault("reference_init", {})["probability"] = 0.0  # every episode starts at the spawn, default pose
     cfg.setdefault("terminations", {})["episode_length_s"] = protocol.episode_length_s
     depth = cfg.setdefault("depth", {})
