@@ -585,8 +585,13 @@ def test_command_curriculum_widens_the_velocity_ranges() -> None:
     assert ((env.command[moving, 0] >= lo - 1e-6) & (env.command[moving, 0] <= hi + 1e-6)).all()
     assert (env.command[~moving] == 0).all()
     # good tracking at the end of velocity episodes raises the level the env samples from
+    env.episode_length_buf[:] = 100  # short episodes that tracked well while they lasted: no widening
     env.episode_tracking[:] = 0.9 * 100
-    env.episode_length_buf[:] = 100
+    ids = torch.arange(16)
+    env._episode_log(ids, torch.ones(16, dtype=torch.bool), torch.zeros(16, dtype=torch.bool))
+    assert env.command_level == 0.0
+    env.episode_length_buf[:] = env.max_episode_length
+    env.episode_tracking[:] = 0.9 * env.max_episode_length
     ids = torch.arange(16)
     env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
     assert env.command_level == pytest.approx(cc.curriculum_step)

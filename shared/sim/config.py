@@ -97,7 +97,8 @@ class CommandConfig:
     curriculum_step: float = 0.1
     """Level added (of 1) each time the velocity episodes ending in a step track well enough."""
     curriculum_threshold: float = 0.6
-    """Mean linear tracking score exp(-|v_cmd - v|^2/std^2) of ending velocity episodes that widens the ranges."""
+    """Mean linear tracking score exp(-|v_cmd - v|^2/std^2) over the full episode length (a fall scores the
+    rest as 0) of the velocity episodes ending in a step, above which the ranges widen."""
     resample_s: tuple[float, float] = (8.0, 12.0)
     """Interval (s) between command (velocity mode) or speed-limit (goal mode) resamples."""
     standing_fraction: float = 0.05

@@ -414,9 +414,10 @@ class ParkourEnv(VecEnv):
         type_id = self.tiles.type_id[self.tile[ids]]
         vel = ids[self.velocity_mode[ids] & ~self.standing[ids]]
         if len(vel):
-            steps = self.episode_length_buf[vel].float().clamp(min=1)
-            self.command_level = commands.widen(self.command_level, self.episode_tracking[vel] / steps,
-                                                self.cfg.commands)
+            # Over the full episode length (as legged_gym's episode sums): a robot that tracks for a
+            # second and falls does not widen the ranges.
+            self.command_level = commands.widen(self.command_level, self.episode_tracking[vel] /
+                                                self.max_episode_length, self.cfg.commands)
         values = self.metrics.finish(ids, type_id, self.level[ids], success)
         for k in METRICS:
             log[f"/metrics/{k}"] = float(values[k].mean())
