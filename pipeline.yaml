@@ -110,7 +110,9 @@ profiles:
         commands: {velocity_fraction: 0.7}
         reference_init: {probability: 0.2}
       ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
-      prediction: {loss_coef: 0.01}
+      # L_pred is in reference-std units: c2 = 0.001 keeps its actor gradient near the surrogate's
+      # (0.01 made it ~10x larger in a probe; both are logged as Loss/grad_norm_*).
+      prediction: {loss_coef: 0.001}
       amp: {hidden_dims: [256, 128], loss_coef: 0.005}
     # minutes on 2 cores: the rows the cpu run trained on, 4 episodes per cell, each corruption at one
     # strong level besides clean and the training noise
