@@ -1,0 +1,222 @@
+"""Write a bundle: the batch-1 ONNX with the bundle inside its metadata, bundle.yaml, README.md, manifest.json."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import onnx
+import onnxruntime as ort
+import yaml
+
+from shared import g1
+from shared.config import build
+from shared.sim.config import EnvConfig
+
+from .config import DeployConfig
+from .runtime.bundle import BUNDLE_YAML, FORMAT
+from .runtime.controller import LOWCMD_DT
+from .runtime.g1_motors import SDK_INDEX
+from .runtime.manifest import write_manifest
+
+REQUIRED_METADATA = ("joint_names", "kp", "kd", "default_joint_pos", "action_scale", "effort_limit", "control_dt",
+                     "policy_obs_layout", "policy_obs_scales", "history_frames")
+"""ONNX metadata every policy must carry (train's ``deploy_metadata``): the gains it was trained with."""
+OPSETS = (17, 18)
+
+
+class PolicyError(ValueError):
+    """The policy file is unusable; the message names the file and the field."""
+
+
+def read_policy(path: Path) -> tuple[onnx.ModelProto, dict[str, Any]]:
+    """(model, decoded metadata) of an exported policy, checked for opset, I/O names and metadata."""
+    try:
+        model = onnx.load(str(path))
+    except Exception as exc:  # onnx raises DecodeError and others on a broken file
+        raise PolicyError(f"{path}: not a readable ONNX model ({exc})") from None
+    opset = next((o.version for o in model.opset_import if o.domain in ("", "ai.onnx")), None)
+    if opset not in OPSETS:
+        raise PolicyError(f"{path}: opset {opset}, the robot runtime takes {list(OPSETS)}")
+    inputs = [i.name for i in model.graph.input]
+    if inputs[:1] != ["history"] or not set(inputs) <= {"history", "depth"}:
+        raise PolicyError(f"{path}: inputs {inputs}, expected history (and depth)")
+    if model.graph.output[0].name != "actions":
+        raise PolicyError(f"{path}: first output {model.graph.output[0].name!r}, expected 'actions'")
+    meta = {}
+    for p in model.metadata_props:
+        try:
+            meta[p.key] = json.loads(p.value)
+        except ValueError:
+            meta[p.key] = p.value
+    missing = [k for k in REQUIRED_METADATA if k not in meta]
+    if missing:
+        raise PolicyError(f"{path}: metadata lacks {missing} (export it with train's deploy metadata)")
+    n = len(meta["joint_names"])
+    for k in ("kp", "kd", "default_joint_pos", "action_scale", "effort_limit"):
+        if not isinstance(meta[k], list) or len(meta[k]) != n:
+            raise PolicyError(f"{path}: metadata {k}: expected {n} values (one per joint_names entry)")
+    unknown = [j for j in meta["joint_names"] if j not in SDK_INDEX]
+    if unknown:
+        raise PolicyError(f"{path}: metadata joint_names: not G1 joints: {unknown}")
+    return model, meta
+
+
+def batch_one(model: onnx.ModelProto) -> onnx.ModelProto:
+    """A copy with the batch dimension of every graph input and output fixed to 1."""
+    out = onnx.ModelProto()
+    out.CopyFrom(model)
+    for v in (*out.graph.input, *out.graph.output):
+        dim = v.type.tensor_type.shape.dim[0]
+        dim.Clear()
+        dim.dim_value = 1
+    return out
+
+
+def env_config(train_cfg: Path | None) -> EnvConfig:
+    """The training env config from train_cfg.json (``stage.env``), else the defaults."""
+    if train_cfg is None:
+        return EnvConfig()
+    try:
+        env = json.loads(train_cfg.read_text())["stage"]["env"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise PolicyError(f"{train_cfg}: no stage.env in it ({exc})") from None
+    return build(EnvConfig, env, f"{train_cfg.name}:stage.env")
+
+
+def git_commit(root: Path) -> str:
+    """HEAD of the repo at ``root`` (+ "-dirty" with uncommitted changes), or "unknown" outside git."""
+    try:
+        head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return head + ("-dirty" if dirty else "")
+
+
+def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, list[int]], outputs: list[str],
+               opset: int, provenance: dict) -> dict:
+    """The bundle.yaml mapping (floats at full precision: yaml writes repr)."""
+    names = meta["joint_names"]
+    joints = []
+    for i, name in enumerate(names):
+        k = g1.JOINT_INDEX[name]
+        joints.append({"name": name, "sdk_index": SDK_INDEX[name], "kp": float(meta["kp"][i]),
+                       "kd": float(meta["kd"][i]), "default_pos": float(meta["default_joint_pos"][i]),
+                       "action_scale": float(meta["action_scale"][i]), "effort_limit": float(meta["effort_limit"][i]),
+                       "lower": float(g1.JOINT_LOWER[k]), "upper": float(g1.JOINT_UPPER[k])})
+    scales = meta["policy_obs_scales"]
+    terms = [{"name": n, "width": int(w), "scale": float(scales[n])} for n, w in meta["policy_obs_layout"]]
+    cc, d = env.commands, env.depth
+    depth = {"enabled": "depth" in inputs}
+    if depth["enabled"]:
+        depth |= {
+            "width": d.width, "height": d.height, "fov_x_deg": d.fov_x_deg, "fov_y_deg": d.fov_y_deg,
+            "crop": {"top": d.crop_top, "bottom": d.crop_bottom, "left": d.crop_left, "right": d.crop_right},
+            "blur": {"enabled": d.blur, "kernel": 3, "sigma": 1.0, "edges": "replicate"},
+            "near": d.near, "far": d.far, "holes": "far (as training's dropout)",
+            "normalisation": "(clip(depth, near, far) - near) / (far - near)", "value": "distance to the image plane (m)",
+            "update_every": d.update_every, "update_hz": 1.0 / float(meta["control_dt"]) / d.update_every,
+            "latency": {"training_frames": [0, 1] if d.noise.latency else [0, 0],
+                        "training_probability": d.noise.latency_prob if d.noise.latency else 0.0,
+                        "runtime": "newest frame at each policy step"},
+            "extrinsics": {"frame": g1.TORSO_BODY, "pos": [float(x) for x in g1.CAMERA_POS],
+                           "rpy": [float(x) for x in g1.CAMERA_RPY], "looks_along": "+x of the rpy frame"},
+            "output_shape": list(inputs["depth"][1:])}
+        if list(d.out_shape) != list(inputs["depth"][2:]):
+            raise PolicyError(f"depth: the training crop gives {list(d.out_shape)} but the policy takes "
+                              f"{list(inputs['depth'][2:])}")
+    return {
+        "format": FORMAT,
+        "policy": {"file": "policy.onnx", "inputs": inputs, "outputs": outputs, "opset": opset,
+                   "actor": meta.get("actor", "unknown")},
+        "joints": joints,
+        "action": {"clip": float(env.action_clip), "target": "default_pos + action_scale * clip(action, -clip, clip)"},
+        "observation": {"terms": terms, "noise": "none (the runtime adds none)",
+                        "history": {"frames": int(meta["history_frames"]), "order": "oldest first",
+                                    "fill_at_start": "every slot = the first frame"}},
+        "command": {"vx": [0.0, float(cc.lin_vel_x[1])], "vy": [-float(cc.lin_vel_y_max), float(cc.lin_vel_y_max)],
+                    "yaw_rate": [-float(cc.yaw_rate_max), float(cc.yaw_rate_max)]},
+        "depth": depth,
+        "control": {"dt": float(meta["control_dt"]), "sim_dt": float(meta.get("sim_dt", g1.SIM_DT)),
+                    "lowcmd_dt": LOWCMD_DT, "ramp_s": float(cfg.ramp_s)},
+        "safety": asdict(cfg.safety),
+        "provenance": provenance,
+    }
+
+
+README = """# ParkourFormer deploy bundle
+
+Verified by `manifest.json` (SHA-256 of every file) before every start; the runtime refuses a changed
+or incomplete bundle. Gate: `sim2sim.json` ({verdict}).
+
+On the robot PC (Python >= 3.11, no torch needed), from a checkout of the project:
+
+```bash
+pip install '.[robot]'            # add '.[robot,realsense]' for a depth policy on x86_64
+python -m stages.deploy.runtime {name} --live --interface eth0
+```
+
+Without `--live` it is a dry run (LowCmd on `rt/deploy/lowcmd_dry_run`, loopback only). Remote: start =
+ramp to the default pose (2 s), A = policy, select = damping, B = e-stop. Release Unitree's high-level
+motion service first. Sim: `python -m stages.deploy.sim_bridge {name}` and `--sim` instead of `--live`.
+"""
+
+
+def write_bundle(out: Path, policy: Path, train_cfg: Path | None, cfg: DeployConfig, provenance: dict) -> dict:
+    """Write policy.onnx, bundle.yaml and README.md into ``out``; the bundle doc (manifest: ``finish``)."""
+    model, meta = read_policy(policy)
+    env = env_config(train_cfg)
+    fixed = batch_one(model)
+    inputs = {i.name: [d.dim_value for d in i.type.tensor_type.shape.dim] for i in fixed.graph.input}
+    outputs = [o.name for o in fixed.graph.output]
+    opset = next(o.version for o in fixed.opset_import if o.domain in ("", "ai.onnx"))
+    doc = bundle_doc(meta, env, cfg, inputs, outputs, opset, provenance)
+    del fixed.metadata_props[:]
+    for k, v in {**{k: json.dumps(v) if not isinstance(v, str) else v for k, v in meta.items()},
+                 "deploy_bundle": json.dumps(doc)}.items():
+        p = fixed.metadata_props.add()
+        p.key, p.value = k, v
+    onnx.checker.check_model(fixed)
+    onnx.save(fixed, str(out / "policy.onnx"))
+    _smoke(out / "policy.onnx", inputs)
+    (out / BUNDLE_YAML).write_text(yaml.safe_dump(doc, sort_keys=False, width=120))
+    return doc
+
+
+def _smoke(path: Path, inputs: dict[str, list[int]]) -> None:
+    """One onnxruntime forward on zeros: the batch-1 graph loads and gives finite actions."""
+    sess = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    feed = {k: np.zeros(v, np.float32) for k, v in inputs.items()}
+    actions = sess.run(["actions"], feed)[0]
+    if actions.shape[0] != 1 or not np.isfinite(actions).all():
+        raise PolicyError(f"{path}: a forward on zeros gave {actions.shape} / non-finite actions")
+
+
+def finish(out: Path, name: str, verdict: str) -> dict[str, str]:
+    """README.md, then manifest.json over every file (written last)."""
+    (out / "README.md").write_text(README.format(name=name, verdict=verdict))
+    return write_manifest(out)
+
+
+def provenance(root: Path, deps: dict[str, Path], lock_stages: dict) -> dict:
+    """Git commit, and per dep its blake3 now and the hash the lock recorded for it (with the producing stage)."""
+    from shared.pipeline.hashing import hash_file
+
+    arts = {}
+    for rel, path in deps.items():
+        rec = {"blake3": hash_file(path)}
+        for stage, srec in lock_stages.items():
+            if rel in srec.get("outs", {}):
+                rec |= {"stage": stage, "lock_blake3": srec["outs"][rel].get("hash"),
+                        "stage_finished_at": srec.get("finished_at")}
+        arts[rel] = rec
+    stages = {k: {"profile": v.get("profile"), "code_blake3": v.get("code", {}).get("hash")}
+              for k, v in lock_stages.items() if any(r.get("stage") == k for r in arts.values())}
+    return {"git_commit": git_commit(root), "artifacts": arts, "stages": stages}

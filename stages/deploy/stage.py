@@ -1,0 +1,54 @@
+"""Entry point of the deploy stage: write the bundle, gate it sim-to-sim, publish it (or fail naming why)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from shared.pipeline import lock
+from shared.pipeline.context import StageContext
+
+from .bundle_writer import finish, provenance, write_bundle
+from .config import DeployConfig
+from .gate import run_gate
+from .runtime.bundle import SIM2SIM
+from .runtime.manifest import write_manifest
+
+OUTPUTS = ("policy.onnx", "bundle.yaml", "sim2sim.json", "README.md", "manifest.json")
+"""What the stage writes under its output folder."""
+
+
+class GateFailed(RuntimeError):
+    """The sim-to-sim gate failed and ``require_sim2sim`` is on: nothing is published."""
+
+
+def run(cfg: DeployConfig, ctx: StageContext) -> None:
+    """Bundle ``cfg.policy``, run the gate on it, write sim2sim.json, the README and the manifest."""
+    policy = ctx.dep(cfg.policy)
+    train_cfg = ctx.dep(cfg.train_cfg) if cfg.train_cfg is not None else None
+    deps = {cfg.policy: policy} | ({cfg.train_cfg: train_cfg} if train_cfg is not None else {})
+    out = ctx.out_dir
+    doc = write_bundle(out, policy, train_cfg, cfg, provenance(ctx.repo_root, deps, lock.read(ctx.repo_root)))
+    print(f"deploy: bundle of {doc['policy']['actor']} ({len(doc['joints'])} joints, inputs "
+          f"{list(doc['policy']['inputs'])}); sim-to-sim gate, {cfg.gate.policy_s} s of policy", flush=True)
+    write_manifest(out)  # the gate's runtime verifies the bundle as the robot will; rewritten at the end
+    result = run_gate(out, cfg.gate, cfg.ramp_s)
+    verdict = {"passed": result["passed"], "reason": result["reason"], "runs": [result],
+               "gate": {"policy_s": cfg.gate.policy_s, "command": list(cfg.gate.command),
+                        "latency_ms": cfg.gate.latency_ms, "deadline_ms": cfg.gate.deadline_ms,
+                        "max_late_fraction": cfg.gate.max_late_fraction}}
+    (out / SIM2SIM).write_text(json.dumps(verdict, indent=1) + "\n")
+    rt = result.get("runtime") or {}
+    print(f"deploy: gate {'passed' if result['passed'] else 'FAILED'} on {result['terrain']}"
+          + (f": {result['reason']}" if result["reason"] else "")
+          + (f" (policy step median {rt['step_ms_median']:.3f} ms, p99 {rt['step_ms_p99']:.3f} ms, "
+             f"{rt['late_steps']} late)" if rt else ""), flush=True)
+    if not result["passed"]:
+        if cfg.require_sim2sim:
+            print(f"deploy: sim-to-sim gate failed: {result['reason']}", file=sys.stderr, flush=True)
+            raise GateFailed(f"sim-to-sim gate failed on {result['terrain']}: {result['reason']} "
+                             "(-s deploy.require_sim2sim=false publishes the bundle marked as failed)")
+        print("deploy: publishing anyway (require_sim2sim=false); the runtime refuses --live without "
+              "--accept-failed-gate", flush=True)
+    finish(out, Path(out).name if Path(out).name != "" else "deploy", "passed" if result["passed"] else "FAILED")
