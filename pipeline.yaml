@@ -45,6 +45,18 @@ stages:
       - artifacts/train/train_tiles.parquet
       - artifacts/train/evaluation.json
 
+  deploy:
+    entry: stages.deploy.stage:run
+    params:
+      policy: artifacts/train/policy.onnx
+      train_cfg: artifacts/train/train_cfg.json
+    deps:
+      - artifacts/train/policy.onnx
+      - artifacts/train/train_cfg.json
+    outs:
+      - artifacts/deploy/bundle
+      - artifacts/deploy/gate
+
 profiles:
   smoke:
     motion_retarget:
@@ -66,6 +78,8 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10}
+    deploy:
+      gate: {policy_s: 3.0}
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL

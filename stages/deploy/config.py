@@ -49,6 +49,8 @@ class GateConfig:
     """A policy step that ends later than this after its tick counts as late."""
     max_late_fraction: float = 0.02
     """The gate fails when more policy steps than this share are late."""
+    min_policy_fraction: float = 0.9
+    """The gate fails when fewer policy steps than this share of policy_s / control dt ran."""
     runtime_python: str | None = None
     """Interpreter of the runtime (e.g. a venv with only '.[robot]'); None = this one."""
     timeout_s: float = 180.0
@@ -60,6 +62,7 @@ class GateConfig:
         require(self.latency_ms >= 0, "latency_ms", f"must be >= 0, got {self.latency_ms}")
         require(self.deadline_ms > 0, "deadline_ms", f"must be > 0, got {self.deadline_ms}")
         require(0 <= self.max_late_fraction < 1, "max_late_fraction", "must be in [0, 1)")
+        require(0 < self.min_policy_fraction <= 1, "min_policy_fraction", "must be in (0, 1]")
         require(self.timeout_s > self.policy_s, "timeout_s", "must exceed policy_s")
 
 

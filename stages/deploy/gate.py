@@ -29,8 +29,8 @@ def _tail(text: str, n: int = 15) -> str:
 
 
 def run_gate(bundle: Path, cfg: GateConfig, ramp_s: float, terrain_args: list[str] | None = None,
-             name: str = "flat") -> dict:
-    """One gate run on one terrain; the verdict {passed, reason, bridge, runtime}."""
+             name: str = "flat", logs: Path | None = None) -> dict:
+    """One gate run on one terrain; the verdict {passed, reason, bridge, runtime}; stderr of both into ``logs``."""
     domain = _domain()
     with tempfile.TemporaryDirectory(prefix="deploy_gate_") as tmp:
         tmp = Path(tmp)
@@ -50,6 +50,7 @@ def run_gate(bundle: Path, cfg: GateConfig, ramp_s: float, terrain_args: list[st
         runtime = subprocess.Popen(
             [cfg.runtime_python or sys.executable, "-m", "stages.deploy.runtime", str(bundle), "--sim",
              "--domain", str(domain), "--duration", str(total + 30.0), "--deadline-ms", str(cfg.deadline_ms),
+             "--wait-state-s", str(cfg.timeout_s),
              "--report", str(runtime_report)],
             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=runtime_env,
             cwd=tmp if cfg.runtime_python is not None else None)
@@ -62,6 +63,10 @@ def run_gate(bundle: Path, cfg: GateConfig, ramp_s: float, terrain_args: list[st
                     p.kill()
                     p.communicate()
                 return {"terrain": name, "passed": False, "reason": f"{key} did not finish within {cfg.timeout_s} s"}
+        if logs is not None:
+            logs.mkdir(parents=True, exist_ok=True)
+            for key, text in errs.items():
+                (logs / f"{name.replace(' ', '_')}_{key}.log").write_text(text)
         rt = json.loads(runtime_report.read_text()) if runtime_report.is_file() else None
         br = json.loads(bridge_report.read_text()) if bridge_report.is_file() else None
     out = {"terrain": name, "domain": domain, "bridge": br, "runtime": rt,
@@ -75,12 +80,12 @@ def run_gate(bundle: Path, cfg: GateConfig, ramp_s: float, terrain_args: list[st
 
 def _judge(br: dict | None, rt: dict | None, bridge_rc: int, runtime_rc: int, errs: dict, cfg: GateConfig) -> str | None:
     """The first reason the run fails, or None."""
+    if rt is None:
+        return f"runtime exited with code {runtime_rc} and no report:\n{_tail(errs['runtime'])}"
     if br is None:
         return f"sim bridge exited with code {bridge_rc} and no report:\n{_tail(errs['bridge'])}"
     if "error" in br:
         return f"sim bridge: {br['error']}"
-    if rt is None:
-        return f"runtime exited with code {runtime_rc} and no report:\n{_tail(errs['runtime'])}"
     if br["fell"]:
         return f"robot fell {br['fall']['t']:.2f} s into the policy: {br['fall']['why']}"
     if rt["trips"]:
@@ -89,7 +94,7 @@ def _judge(br: dict | None, rt: dict | None, bridge_rc: int, runtime_rc: int, er
     if br["bad_crc"] or br["bad_mode_machine"]:
         return f"the robot rejected LowCmd: {br['bad_crc']} bad CRC, {br['bad_mode_machine']} bad mode_machine"
     expected = int(cfg.policy_s / 0.02)
-    if rt["policy_steps"] < 0.9 * expected:
+    if rt["policy_steps"] < cfg.min_policy_fraction * expected:
         modes = " -> ".join([t["to"] for t in rt["transitions"]]) or "none"
         return f"policy ran {rt['policy_steps']} of ~{expected} steps (modes: {modes})"
     if rt["late_steps"] > cfg.max_late_fraction * rt["policy_steps"]:

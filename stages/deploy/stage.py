@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from shared.pipeline import lock
 from shared.pipeline.context import StageContext
@@ -15,8 +14,11 @@ from .gate import run_gate
 from .runtime.bundle import SIM2SIM
 from .runtime.manifest import write_manifest
 
-OUTPUTS = ("policy.onnx", "bundle.yaml", "sim2sim.json", "README.md", "manifest.json")
-"""What the stage writes under its output folder."""
+BUNDLE = "bundle"
+"""The folder users copy to the robot PC (the engine's log.txt stays outside it)."""
+OUTPUTS = tuple(f"{BUNDLE}/{f}" for f in ("policy.onnx", "bundle.yaml", "sim2sim.json", "README.md", "manifest.json")) + (
+    "gate/",)
+"""What the stage writes under its output folder: the bundle, and the gate's process logs."""
 
 
 class GateFailed(RuntimeError):
@@ -28,12 +30,12 @@ def run(cfg: DeployConfig, ctx: StageContext) -> None:
     policy = ctx.dep(cfg.policy)
     train_cfg = ctx.dep(cfg.train_cfg) if cfg.train_cfg is not None else None
     deps = {cfg.policy: policy} | ({cfg.train_cfg: train_cfg} if train_cfg is not None else {})
-    out = ctx.out_dir
+    out = ctx.out(f"{BUNDLE}/x").parent
     doc = write_bundle(out, policy, train_cfg, cfg, provenance(ctx.repo_root, deps, lock.read(ctx.repo_root)))
     print(f"deploy: bundle of {doc['policy']['actor']} ({len(doc['joints'])} joints, inputs "
           f"{list(doc['policy']['inputs'])}); sim-to-sim gate, {cfg.gate.policy_s} s of policy", flush=True)
     write_manifest(out)  # the gate's runtime verifies the bundle as the robot will; rewritten at the end
-    result = run_gate(out, cfg.gate, cfg.ramp_s)
+    result = run_gate(out, cfg.gate, cfg.ramp_s, logs=ctx.out("gate/x").parent)
     verdict = {"passed": result["passed"], "reason": result["reason"], "runs": [result],
                "gate": {"policy_s": cfg.gate.policy_s, "command": list(cfg.gate.command),
                         "latency_ms": cfg.gate.latency_ms, "deadline_ms": cfg.gate.deadline_ms,
@@ -51,4 +53,4 @@ def run(cfg: DeployConfig, ctx: StageContext) -> None:
                              "(-s deploy.require_sim2sim=false publishes the bundle marked as failed)")
         print("deploy: publishing anyway (require_sim2sim=false); the runtime refuses --live without "
               "--accept-failed-gate", flush=True)
-    finish(out, Path(out).name if Path(out).name != "" else "deploy", "passed" if result["passed"] else "FAILED")
+    finish(out, BUNDLE, "passed" if result["passed"] else "FAILED")

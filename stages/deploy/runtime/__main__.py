@@ -36,6 +36,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=None, help="stop (damping) after this many seconds")
     ap.add_argument("--keyboard", action="store_true", help="events from stdin: s start, p policy, q stop, e e-stop")
     ap.add_argument("--deadline-ms", type=float, default=5.0, help="a policy step later than this counts as late")
+    ap.add_argument("--wait-state-s", type=float, default=30.0, help="give up when no LowState arrives this long")
     ap.add_argument("--report", type=Path, default=None, help="write the run report (JSON) here")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", stream=sys.stderr)
@@ -74,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
     report = run_loop(ctrl, cmd_topic=topic, domain_id=args.domain, interface=interface,
                       peer=args.robot_ip if args.live else None,
                       duration_s=args.duration, keyboard=args.keyboard, sim_depth=args.sim and policy.uses_depth,
-                      report=args.report)
+                      wait_state_s=args.wait_state_s, report=args.report)
     print(f"runtime: {report['mode']}, {report['policy_steps']} policy steps, {report['late_steps']} late, "
           f"{len(report['trips'])} trip(s)", file=sys.stderr)
     return 1 if report["trips"] else 0

@@ -1,8 +1,9 @@
 """One control tick (500 Hz): LowState in, safety, the mode's targets, the 50 Hz policy step, LowCmd out.
 
-Pure logic, no DDS and no clock of its own (``loop.py`` drives it), so that tests run it against
-recorded or synthetic states. Policy steps run on every ``decimation``-th tick of the policy mode;
-each is timed, and one that ends more than ``deadline_s`` after its tick was due counts as late.
+Pure logic, no DDS and no clock of its own (``loop.py`` drives it with monotonic time), so that tests
+run it against recorded or synthetic states. In the policy mode a policy step runs on the first tick at
+or after each 20 ms mark; one that ends more than ``deadline_s`` after its mark counts as late (and is
+logged); a mark missed by more than a period is skipped, not caught up in a burst.
 """
 
 from __future__ import annotations
@@ -44,7 +45,6 @@ class Controller:
         self.uses_depth = policy.uses_depth
         self.depth_source = depth_source
         self.depth_proc = DepthProcessor(bundle.depth) if self.uses_depth else None
-        self.decimation = max(1, round(bundle.control_dt / LOWCMD_DT))
         self.deadline_s = deadline_s
         self.sdk_index = bundle.sdk_index
         n = len(bundle.joint_names)
@@ -63,6 +63,7 @@ class Controller:
         self.depth_image: np.ndarray | None = None
         self.depth_time = -np.inf
         self.ticks_in_mode = 0
+        self.next_policy_t = np.inf
         self.policy_steps = 0
         self.late_steps = 0
         self.step_s: list[float] = []
@@ -98,6 +99,7 @@ class Controller:
         if mode is Mode.RAMP:
             self.ramp_from = self.q.copy() if self.q is not None else self.bundle.default_pos.copy()
         elif mode is Mode.POLICY:
+            self.next_policy_t = now
             self.obs.reset()
             self.last_action[:] = 0.0
             self.target = self.bundle.default_pos.copy()
@@ -108,7 +110,7 @@ class Controller:
             self._entered(before, now)
 
     # ------------------------------------------------------------------ the tick
-    def tick(self, now: float, scheduled: float | None = None) -> LowCmd_ | None:
+    def tick(self, now: float) -> LowCmd_ | None:
         """Advance one 2 ms tick; the LowCmd to write (None until the first LowState)."""
         if self.state_time is None:
             return None
@@ -141,16 +143,19 @@ class Controller:
             self.target = self.ramp_from + f * (self.bundle.default_pos - self.ramp_from)
         elif mode is Mode.STAND:
             self.target = self.bundle.default_pos.copy()
-        elif mode is Mode.POLICY and self.ticks_in_mode % self.decimation == 0:
+        elif mode is Mode.POLICY and now >= self.next_policy_t:
+            due = self.next_policy_t
             start = time.perf_counter()
             self.policy_step(now)
-            end = time.perf_counter()
-            self.step_s.append(end - start)
-            # late: finished more than deadline_s after its tick was due (or, unscheduled, took longer)
-            late_s = time.monotonic() - scheduled if scheduled is not None else end - start
+            compute = time.perf_counter() - start
+            self.step_s.append(compute)
+            late_s = (now - due) + compute  # done this long after the step was due
             if late_s > self.deadline_s:
                 self.late_steps += 1
-                log.warning("policy step %d late: done %.2f ms after its tick was due", self.policy_steps, late_s * 1e3)
+                log.warning("policy step %d late: done %.2f ms after it was due", self.policy_steps, late_s * 1e3)
+            self.next_policy_t = due + self.bundle.control_dt
+            if self.next_policy_t <= now:  # more than a period behind: skip, do not burst
+                self.next_policy_t = now + self.bundle.control_dt
         self.ticks_in_mode += 1
         return self.lowcmd()
 

@@ -46,7 +46,7 @@ def run_loop(ctrl: Controller, *, cmd_topic: str, domain_id: int, interface: str
         if duration_s is not None and now - t0 >= duration_s and not stop_sent:
             ctrl.event("STOP", now)
             stop_sent = True
-        cmd = ctrl.tick(now, scheduled=next_t)
+        cmd = ctrl.tick(now)
         if cmd is not None:
             cmd_out.write(cmd)
         if ctrl.sm.mode is Mode.DAMPING and now - ctrl.sm.since >= damping_hold_s:
