@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-
 from deploy_policies import export_policy
+
 from shared.config import build
 from stages.deploy.bundle_writer import write_bundle
 from stages.deploy.config import DeployConfig

@@ -13,16 +13,23 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 import yaml
-
 from deploy_bundles import lowstate, make_bundle
+
 from shared import g1
 from shared import policy_obs as pobs
 from stages.deploy.runtime import dds
 from stages.deploy.runtime.bundle import load_bundle
 from stages.deploy.runtime.controller import Controller
-from stages.deploy.runtime.crc import LOWCMD_STRUCT, _bitrev32, _REV8, crc32_core, crc32_words, lowcmd_crc, pack_lowcmd
+from stages.deploy.runtime.crc import (
+    _REV8,
+    LOWCMD_STRUCT,
+    _bitrev32,
+    crc32_core,
+    crc32_words,
+    lowcmd_crc,
+    pack_lowcmd,
+)
 from stages.deploy.runtime.depth import DepthProcessor, reproject
 from stages.deploy.runtime.g1_motors import SDK_INDEX, SDK_JOINT_ORDER
 from stages.deploy.runtime.manifest import BundleError

@@ -1,0 +1,129 @@
+"""The deploy stage end to end: `pipeline run --to deploy` with a policy that stands (bundle published)
+and one that falls (the stage fails naming why, nothing published), require_sim2sim=false, --live refusal,
+and the runtime from a venv with only '.[robot]' against the sim bridge."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from deploy_policies import export_policy
+from stages.deploy.runtime.bundle import load_bundle
+
+ROOT = Path(__file__).resolve().parents[1]
+# The gate on a 2-core machine shared with training runs: shorter, and looser on deadlines than the
+# defaults (5 ms, 2%), which the stage keeps for the real run.
+GATE = ["-s", "deploy.gate.policy_s=3", "-s", "deploy.gate.deadline_ms=20", "-s", "deploy.gate.max_late_fraction=0.3",
+        "-s", "deploy.gate.min_policy_fraction=0.5", "-s", "deploy.ramp_s=1.0"]
+
+
+@pytest.fixture(scope="module")
+def repo(tmp_path_factory) -> Path:
+    """A copy of the project whose pipeline.yaml holds the real deploy stage alone (train is not rerun)."""
+    dst = tmp_path_factory.mktemp("deploy") / "repo"
+    shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
+    spec = yaml.safe_load((ROOT / "pipeline.yaml").read_text())
+    spec["stages"] = {"deploy": spec["stages"]["deploy"]}
+    spec["profiles"] = {k: {"deploy": v["deploy"]} for k, v in spec["profiles"].items() if "deploy" in v}
+    (dst / "pipeline.yaml").write_text(yaml.safe_dump(spec))
+    (dst / "artifacts" / "train").mkdir(parents=True)
+    (dst / "artifacts" / "train" / "train_cfg.json").write_text(json.dumps({"stage": {"env": {"action_clip": 50.0}}}))
+    return dst
+
+
+def _run(repo: Path, kind: str, *extra: str) -> subprocess.CompletedProcess:
+    export_policy(repo / "artifacts" / "train" / "policy.onnx", kind=kind)
+    return subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "--to", "deploy",
+                           *GATE, *extra], capture_output=True, text=True, timeout=400)
+
+
+def test_standing_policy_passes_the_gate_and_is_published(repo: Path) -> None:
+    p = _run(repo, "stand")
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    bundle = repo / "artifacts" / "deploy" / "bundle"
+    b = load_bundle(bundle)  # verifies the manifest
+    assert sorted(f.name for f in bundle.iterdir()) == ["README.md", "bundle.yaml", "manifest.json", "policy.onnx",
+                                                        "sim2sim.json"]
+    gate = json.loads((bundle / "sim2sim.json").read_text())
+    run = gate["runs"][0]
+    assert gate["passed"] and gate["reason"] == "" and run["terrain"] == "flat"
+    assert not run["bridge"]["fell"] and run["bridge"]["min_height"] > 0.6 and run["bridge"]["bad_crc"] == 0
+    assert run["runtime"]["policy_steps"] >= 75 and run["runtime"]["trips"] == []
+    assert [t["to"] for t in run["runtime"]["transitions"]] == ["ramp", "stand", "policy", "damping"]
+    assert b.action_clip == 50.0  # from train_cfg.json
+    prov = b.doc["provenance"]["artifacts"]["artifacts/train/policy.onnx"]
+    assert len(prov["blake3"]) == 64
+    assert (repo / "artifacts" / "deploy" / "gate" / "flat_runtime.log").is_file()
+    readme = (bundle / "README.md").read_text()
+    assert "pip install '.[robot]'" in readme and "python -m stages.deploy.runtime bundle --live" in readme
+    lock = json.loads((repo / "pipeline.lock").read_text())
+    assert "artifacts/deploy/bundle" in lock["stages"]["deploy"]["outs"]
+
+
+def test_falling_policy_fails_the_stage_naming_why(repo: Path) -> None:
+    before = sorted((repo / "artifacts" / "deploy" / "bundle").iterdir()) if (
+        repo / "artifacts" / "deploy" / "bundle").is_dir() else []
+    p = _run(repo, "fall")
+    assert p.returncode != 0
+    out = p.stdout + p.stderr
+    assert "sim-to-sim gate failed on flat" in out
+    assert ("robot fell" in out) or ("safety trip" in out), out[-2000:]
+    log = (repo / "artifacts" / "deploy" / "log.txt").read_text()
+    assert "deploy: sim-to-sim gate failed:" in log
+    # the previous (standing) bundle is untouched: nothing of the failed run was published
+    after = sorted((repo / "artifacts" / "deploy" / "bundle").iterdir()) if before else []
+    assert after == before
+    if before:
+        assert json.loads((repo / "artifacts" / "deploy" / "bundle" / "sim2sim.json").read_text())["passed"]
+
+
+def test_failed_gate_publishes_when_not_required_and_live_is_refused(repo: Path) -> None:
+    p = _run(repo, "fall", "-s", "deploy.require_sim2sim=false")
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    bundle = repo / "artifacts" / "deploy" / "bundle"
+    gate = json.loads((bundle / "sim2sim.json").read_text())
+    assert gate["passed"] is False and gate["reason"]
+    load_bundle(bundle)
+    r = subprocess.run([sys.executable, "-m", "stages.deploy.runtime", str(bundle), "--live", "--interface", "lo"],
+                       capture_output=True, text=True, timeout=60, cwd=ROOT)
+    assert r.returncode == 3
+    assert "refusing --live" in r.stderr and "failed its sim-to-sim gate" in r.stderr
+
+
+def test_standalone_cli_writes_atomically_and_refuses_bad_input(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(b"not onnx")
+    out = tmp_path / "out"
+    p = subprocess.run([sys.executable, "-m", "stages.deploy", "--policy", str(bad), "--out", str(out)],
+                       capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert p.returncode == 1 and "bad.onnx: not a readable ONNX model" in p.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == [bad]  # no half-written bundle
+    p = subprocess.run([sys.executable, "-m", "stages.deploy", "--policy", str(bad), "--out", str(out),
+                        "--set", "gate.policy_s=-1"], capture_output=True, text=True, timeout=120, cwd=ROOT)
+    assert p.returncode == 2 and "deploy.gate.policy_s: must be > 0" in p.stderr
+
+
+@pytest.mark.slow
+def test_robot_only_venv_runs_the_runtime_against_the_bridge(tmp_path: Path, repo: Path) -> None:
+    """A second machine-like check: a fresh venv with only pip install '.[robot]' (no torch, no MuJoCo)."""
+    venv = tmp_path / "robot"
+    subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
+    py = venv / "bin" / "python"
+    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", f"{ROOT}[robot]"], capture_output=True, text=True,
+                         timeout=900)
+    assert pip.returncode == 0, pip.stderr[-2000:]
+    probe = subprocess.run([str(py), "-c", "import importlib.util as u; print([m for m in ('torch', 'mujoco', 'pinocchio') "
+                            "if u.find_spec(m)])"], capture_output=True, text=True, timeout=60, cwd=tmp_path)
+    assert probe.stdout.strip() == "[]"
+    p = _run(repo, "stand", "-s", f"deploy.gate.runtime_python={py}")
+    assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
+    gate = json.loads((repo / "artifacts" / "deploy" / "bundle" / "sim2sim.json").read_text())
+    assert gate["passed"] and gate["runs"][0]["runtime"]["policy_steps"] >= 75
