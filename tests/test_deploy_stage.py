@@ -117,7 +117,9 @@ def test_robot_only_venv_runs_the_runtime_against_the_bridge(tmp_path: Path, rep
     venv = tmp_path / "robot"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, timeout=120)
     py = venv / "bin" / "python"
-    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", f"{ROOT}[robot]"], capture_output=True, text=True,
+    src = tmp_path / "src"  # a copy: a non-editable install builds inside the source tree
+    shutil.copytree(repo, src, ignore=shutil.ignore_patterns("artifacts", "pipeline.lock", ".pipeline"))
+    pip = subprocess.run([str(py), "-m", "pip", "install", "-q", f"{src}[robot]"], capture_output=True, text=True,
                          timeout=900)
     assert pip.returncode == 0, pip.stderr[-2000:]
     probe = subprocess.run([str(py), "-c", "import importlib.util as u; print([m for m in ('torch', 'mujoco', 'pinocchio') "
