@@ -50,9 +50,13 @@ stages:
     params:
       policy: artifacts/train/policy.onnx
       train_cfg: artifacts/train/train_cfg.json
+      terrain: artifacts/terrain_gen/terrain.npz
+      tiles: artifacts/train/train_tiles.parquet
     deps:
       - artifacts/train/policy.onnx
       - artifacts/train/train_cfg.json
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/train/train_tiles.parquet
     outs:
       - artifacts/deploy/bundle
       - artifacts/deploy/gate

@@ -5,7 +5,6 @@ and the runtime from a venv with only '.[robot]' against the sim bridge."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -13,15 +12,16 @@ from pathlib import Path
 
 import pytest
 import yaml
-
 from deploy_policies import export_policy
+
 from stages.deploy.runtime.bundle import load_bundle
 
 ROOT = Path(__file__).resolve().parents[1]
 # The gate on a 2-core machine shared with training runs: shorter, and looser on deadlines than the
 # defaults (5 ms, 2%), which the stage keeps for the real run.
 GATE = ["-s", "deploy.gate.policy_s=3", "-s", "deploy.gate.deadline_ms=20", "-s", "deploy.gate.max_late_fraction=0.3",
-        "-s", "deploy.gate.min_policy_fraction=0.5", "-s", "deploy.ramp_s=1.0"]
+        "-s", "deploy.gate.min_policy_fraction=0.5", "-s", "deploy.ramp_s=1.0",
+        "-s", "deploy.gate.terrain_types=[up_stairs]"]
 
 
 @pytest.fixture(scope="module")
@@ -36,6 +36,14 @@ def repo(tmp_path_factory) -> Path:
     (dst / "pipeline.yaml").write_text(yaml.safe_dump(spec))
     (dst / "artifacts" / "train").mkdir(parents=True)
     (dst / "artifacts" / "train" / "train_cfg.json").write_text(json.dumps({"stage": {"env": {"action_clip": 50.0}}}))
+    # a one-row terrain_gen grid of small tiles: its tiles file stands in for train's train_tiles.parquet
+    tg = dst / "artifacts" / "terrain_gen"
+    p = subprocess.run([sys.executable, "-m", "stages.terrain_gen", "--out", str(tg), "--set", "num_rows=1",
+                        "--set", "tile_size=4.0", "--set", "border_width=1.0", "--set", "platforms={platform: 1.0, tread: 0.5}",
+                        "--set", "gaps={platform: 1.0}", "--set", "boxes={size: [0.4, 0.8], count: 8}",
+                        "--set", "obstacles={count: 25}"], capture_output=True, text=True, timeout=300, cwd=dst)
+    assert p.returncode == 0, p.stderr[-2000:]
+    shutil.copy(tg / "tiles.parquet", dst / "artifacts" / "train" / "train_tiles.parquet")
     return dst
 
 
@@ -55,12 +63,16 @@ def test_standing_policy_passes_the_gate_and_is_published(repo: Path) -> None:
     gate = json.loads((bundle / "sim2sim.json").read_text())
     run = gate["runs"][0]
     assert gate["passed"] and gate["reason"] == "" and run["terrain"] == "flat"
+    assert [r["terrain"].split(" ")[0] for r in gate["runs"]] == ["flat", "up_stairs"]
+    assert gate["runs"][1]["passed"] and gate["runs"][1]["bridge"]["terrain"] == "up_stairs row 0"
     assert not run["bridge"]["fell"] and run["bridge"]["min_height"] > 0.6 and run["bridge"]["bad_crc"] == 0
     assert run["runtime"]["policy_steps"] >= 75 and run["runtime"]["trips"] == []
     assert [t["to"] for t in run["runtime"]["transitions"]] == ["ramp", "stand", "policy", "damping"]
     assert b.action_clip == 50.0  # from train_cfg.json
-    prov = b.doc["provenance"]["artifacts"]["artifacts/train/policy.onnx"]
-    assert len(prov["blake3"]) == 64
+    prov = b.doc["provenance"]["artifacts"]
+    assert set(prov) == {"artifacts/train/policy.onnx", "artifacts/train/train_cfg.json",
+                         "artifacts/terrain_gen/terrain.npz", "artifacts/train/train_tiles.parquet"}
+    assert all(len(r["blake3"]) == 64 for r in prov.values())
     assert (repo / "artifacts" / "deploy" / "gate" / "flat_runtime.log").is_file()
     readme = (bundle / "README.md").read_text()
     assert "pip install '.[robot]'" in readme and "python -m stages.deploy.runtime bundle --live" in readme

@@ -49,6 +49,10 @@ class GateConfig:
     """A policy step that ends later than this after its tick counts as late."""
     max_late_fraction: float = 0.02
     """The gate fails when more policy steps than this share are late."""
+    terrain_row: int = 0
+    """Difficulty row of the tile of each terrain type (clamped to the rows trained on)."""
+    terrain_types: list[str] = field(default_factory=list)
+    """Terrain types to run on besides flat ground; empty = every type in the tiles file."""
     min_policy_fraction: float = 0.9
     """The gate fails when fewer policy steps than this share of policy_s / control dt ran."""
     runtime_python: str | None = None
@@ -58,6 +62,7 @@ class GateConfig:
 
     def __post_init__(self) -> None:
         require(self.policy_s > 0, "policy_s", f"must be > 0, got {self.policy_s}")
+        require(self.terrain_row >= 0, "terrain_row", f"must be >= 0, got {self.terrain_row}")
         require(self.stand_s >= 0, "stand_s", f"must be >= 0, got {self.stand_s}")
         require(self.latency_ms >= 0, "latency_ms", f"must be >= 0, got {self.latency_ms}")
         require(self.deadline_ms > 0, "deadline_ms", f"must be > 0, got {self.deadline_ms}")
@@ -74,6 +79,10 @@ class DeployConfig:
     """The ONNX policy (a dep): train's or distill_eval's export."""
     train_cfg: str | None = "artifacts/train/train_cfg.json"
     """The training config the policy came from (env: depth, commands, action clip); None = EnvConfig defaults."""
+    terrain: str | None = "artifacts/terrain_gen/terrain.npz"
+    """The heightfield (a dep) the gate's terrain tiles are on; None = flat ground only."""
+    tiles: str | None = "artifacts/train/train_tiles.parquet"
+    """The tiles the policy was trained and evaluated on (a dep; with terrain)."""
     ramp_s: float = 2.0
     """Seconds of the ramp from the measured pose to the default pose."""
     require_sim2sim: bool = True
@@ -83,3 +92,4 @@ class DeployConfig:
 
     def __post_init__(self) -> None:
         require(self.ramp_s > 0, "ramp_s", f"must be > 0, got {self.ramp_s}")
+        require((self.terrain is None) == (self.tiles is None), "tiles", "terrain and tiles go together (or both null)")

@@ -19,6 +19,24 @@ from pathlib import Path
 from .config import GateConfig
 
 
+def terrain_tiles(tiles: Path, cfg: GateConfig) -> list[tuple[str, int]]:
+    """(type, tile id) of one tile per terrain type: row ``terrain_row`` (or the type's last row)."""
+    from shared.sim.tiles import load_tiles
+
+    table = load_tiles(tiles)
+    types = list(cfg.terrain_types) or list(table.type_names)
+    unknown = [t for t in types if t not in table.type_names]
+    if unknown:
+        raise ValueError(f"deploy.gate.terrain_types: {unknown} not in {tiles.name} (has {list(table.type_names)})")
+    out = []
+    for name in types:
+        ids = (table.type_id == table.type_names.index(name)).nonzero().flatten().tolist()
+        rows = table.row[ids].tolist()
+        row = min(cfg.terrain_row, max(rows))
+        out.append((name, ids[rows.index(row)] if row in rows else ids[0]))
+    return out
+
+
 def _domain() -> int:
     """A DDS domain for this run (1..200): concurrent gates and tests never share one."""
     return 1 + (os.getpid() * 7 + time.monotonic_ns() // 1_000_000) % 200
@@ -66,7 +84,8 @@ def run_gate(bundle: Path, cfg: GateConfig, ramp_s: float, terrain_args: list[st
         if logs is not None:
             logs.mkdir(parents=True, exist_ok=True)
             for key, text in errs.items():
-                (logs / f"{name.replace(' ', '_')}_{key}.log").write_text(text)
+                stem = "".join(c if c.isalnum() else "_" for c in name).strip("_")
+                (logs / f"{stem}_{key}.log").write_text(text)
         rt = json.loads(runtime_report.read_text()) if runtime_report.is_file() else None
         br = json.loads(bridge_report.read_text()) if bridge_report.is_file() else None
     out = {"terrain": name, "domain": domain, "bridge": br, "runtime": rt,
