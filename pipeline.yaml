@@ -14,6 +14,7 @@ stages:
       - artifacts/motion_retarget/motions.parquet
       - artifacts/motion_retarget/motions.mcap
       - artifacts/motion_retarget/quality.parquet
+      - artifacts/motion_retarget/joint_stats.parquet
       - artifacts/motion_retarget/plots
 
   terrain_gen:
@@ -81,7 +82,7 @@ profiles:
       env: {num_envs: 8, terminations: {episode_length_s: 0.2}}
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
-      evaluation: {steps: 10}
+      evaluation: {steps: 10, episodes: 1}
     deploy:
       gate: {policy_s: 3.0}
   cpu:

@@ -114,6 +114,16 @@ def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, 
     scales = meta["policy_obs_scales"]
     terms = [{"name": n, "width": int(w), "scale": float(scales[n])} for n, w in meta["policy_obs_layout"]]
     cc, d = env.commands, env.depth
+    ce = meta.get("command_envelope")
+    if isinstance(ce, dict):  # what the policy was trained on (train's curriculum ranges when it stopped)
+        try:
+            command = {"vx": [float(v) for v in ce["lin_vel_x"]], "vy": [float(v) for v in ce["lin_vel_y"]],
+                       "yaw_rate": [float(v) for v in ce["yaw_rate"]], "source": "policy metadata"}
+        except (KeyError, TypeError, ValueError):
+            raise PolicyError("metadata command_envelope: expected lin_vel_x, lin_vel_y, yaw_rate ranges") from None
+    else:  # older exports: the goal-directed command's ranges
+        command = {"vx": [0.0, float(cc.lin_vel_x[1])], "vy": [-float(cc.lin_vel_y_max), float(cc.lin_vel_y_max)],
+                   "yaw_rate": [-float(cc.yaw_rate_max), float(cc.yaw_rate_max)], "source": "env config"}
     depth = {"enabled": "depth" in inputs}
     if depth["enabled"]:
         depth |= {
@@ -141,8 +151,7 @@ def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, 
         "observation": {"terms": terms, "noise": "none (the runtime adds none)",
                         "history": {"frames": int(meta["history_frames"]), "order": "oldest first",
                                     "fill_at_start": "every slot = the first frame"}},
-        "command": {"vx": [0.0, float(cc.lin_vel_x[1])], "vy": [-float(cc.lin_vel_y_max), float(cc.lin_vel_y_max)],
-                    "yaw_rate": [-float(cc.yaw_rate_max), float(cc.yaw_rate_max)]},
+        "command": command,
         "depth": depth,
         "control": {"dt": float(meta["control_dt"]), "sim_dt": float(meta.get("sim_dt", g1.SIM_DT)),
                     "lowcmd_dt": LOWCMD_DT, "ramp_s": float(cfg.ramp_s)},
