@@ -26,7 +26,8 @@ def g1_metadata(order: list[str] | None = None) -> dict:
             "effort_limit": a.effort_limit[idx].tolist(), "action_scale": a.action_scale[idx].tolist(),
             "default_joint_pos": g1.DEFAULT_JOINT_POS[idx].tolist(), "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
             "policy_obs_layout": [list(x) for x in policy_obs.LAYOUT], "policy_obs_scales": policy_obs.SCALES,
-            "history_frames": policy_obs.HISTORY, "actor": "test"}
+            "history_frames": policy_obs.HISTORY, "actor": "test",
+            "command_envelope": {"lin_vel_x": [-0.5, 1.0], "lin_vel_y": [-0.3, 0.3], "yaw_rate": [-1.0, 1.0]}}
 
 
 class LinearPolicy(torch.nn.Module):

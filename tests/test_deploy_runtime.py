@@ -331,10 +331,11 @@ def test_action_rate_limit_and_command_envelope(tmp_path: Path) -> None:
     c.tick(t)
     assert np.abs(c.target - DEFAULT).max() == pytest.approx(0.1)
     assert c.safety.counts["rate_limited"] == 1
-    np.testing.assert_allclose(c.safety.clamp_command(c.command), [0.8, 0.0, -1.0])
+    np.testing.assert_allclose(c.safety.clamp_command(c.command), [1.0, 0.3, -1.0])  # train's envelope
     assert c.safety.counts["command_clamped"] >= 1
+    assert c.bundle.doc["command"]["source"] == "policy metadata"
     # the remote's sticks at full deflection command the envelope's edge
-    np.testing.assert_allclose(c.remote.command, [0.8, 0.0, 0.0])
+    np.testing.assert_allclose(c.remote.command, [1.0, 0.0, 0.0])
 
 
 def test_late_policy_steps_are_counted(stand_bundle: Path) -> None:
