@@ -83,8 +83,10 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10, episodes: 1}
+    # A 2-iteration policy cannot stand: smoke records the gate's failure in sim2sim.json and publishes.
     deploy:
-      gate: {policy_s: 3.0}
+      require_sim2sim: false
+      gate: {policy_s: 2.0}
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL
