@@ -89,11 +89,11 @@ class Controller:
         if name == "POLICY" and self.sm.mode is Mode.STAND and self.uses_depth and self.raw_depth is None:
             log.warning("POLICY refused: the policy needs depth and no depth frame has arrived")
             return
-        before = self.sm.mode
         if self.sm.event(name, now):
-            self._entered(before, now)
+            self._entered(now)
 
-    def _entered(self, before: Mode, now: float) -> None:
+    def _entered(self, now: float) -> None:
+        """Set up the mode just entered (ramp start pose, a fresh policy history)."""
         self.ticks_in_mode = 0
         mode = self.sm.mode
         if mode is Mode.RAMP:
@@ -105,9 +105,8 @@ class Controller:
             self.target = self.bundle.default_pos.copy()
 
     def _trip(self, cause: str, now: float) -> None:
-        before = self.sm.mode
         if self.sm.trip(cause, now):
-            self._entered(before, now)
+            self._entered(now)
 
     # ------------------------------------------------------------------ the tick
     def tick(self, now: float) -> LowCmd_ | None:
@@ -136,7 +135,7 @@ class Controller:
         before = self.sm.mode
         self.sm.update(now)
         if self.sm.mode is not before:
-            self._entered(before, now)
+            self._entered(now)
         mode = self.sm.mode
         if mode is Mode.RAMP:
             f = self.sm.ramp_fraction(now)
