@@ -66,6 +66,22 @@ stages:
       - artifacts/distill_eval/rollouts.mcap
       - artifacts/distill_eval/video
 
+  deploy:
+    entry: stages.deploy.stage:run
+    params:
+      policy: artifacts/train/policy.onnx
+      train_cfg: artifacts/train/train_cfg.json
+      terrain: artifacts/terrain_gen/terrain.npz
+      tiles: artifacts/train/train_tiles.parquet
+    deps:
+      - artifacts/train/policy.onnx
+      - artifacts/train/train_cfg.json
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/train/train_tiles.parquet
+    outs:
+      - artifacts/deploy/bundle
+      - artifacts/deploy/gate
+
 profiles:
   smoke:
     motion_retarget:
@@ -94,6 +110,10 @@ profiles:
       noise: [clean, train, "gaussian:0.1", "latency:100"]
       record_s: 0.4
       video: false
+    # A 2-iteration policy cannot stand: smoke records the gate's failure in sim2sim.json and publishes.
+    deploy:
+      require_sim2sim: false
+      gate: {policy_s: 2.0}
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL
