@@ -203,7 +203,7 @@ def main() -> None:
         terrain, tiles_src, motions = build_inputs(spec, args.profile, tmp)
         tiles = tmp / "train_tiles.parquet"
         select_tiles(tiles_src, tiles, cfg.terrain_types, cfg.max_row)
-        env = build_env(cfg, terrain, tiles, seed=cfg.seed, device=cfg.device)
+        env = build_env(cfg, terrain, tiles, seed=cfg.seed, device=cfg.device, motions=motions)
         runner = TrainRunner(env, cfg.rsl_rl_cfg(str(motions), cfg.device), log_dir=None, device=cfg.device)
         timers = Timers()
         instrument(env, runner, timers)
