@@ -225,8 +225,7 @@ class ParkourEnv(VecEnv):
             foot_contact=force[:, self.foot_ids] > self.cfg.terminations.contact_force_threshold,
             foot_first_contact=torch.zeros(len(q), 2, dtype=torch.bool, device=self.device),
             foot_air_time=torch.zeros(len(q), 2, device=self.device),
-            foot_mode_time=torch.where(force[:, self.foot_ids] > self.cfg.terminations.contact_force_threshold,
-                                       self.contact_time, self.air_time),
+            foot_mode_time=torch.zeros(len(q), 2, device=self.device),
             foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt, contact_force=torch.nan_to_num(force),
             terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing,
             moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)

@@ -24,6 +24,7 @@ import torch
 
 from shared import policy_obs as pobs
 from shared.config import build, to_dict
+from shared.evaluation import Protocol, grid_cells
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.tiles import load_tiles
 
@@ -92,12 +93,9 @@ class EvalEnvs:
         base = to_dict(env_cfg)
         if tiles is not None:
             table = load_tiles(tiles)
-            cells = []
-            for t, name in enumerate(table.type_names):
-                col = int(table.col[table.type_id == t][0])
-                for r in rows:
-                    if r < table.num_rows and int(table.grid[r, col]) >= 0:
-                        cells += [(name, col, r)] * episodes
+            # rows past the training selection (a low max_row) are left out, not an error
+            grid = grid_cells(table, Protocol(rows=tuple(r for r in rows if r < table.num_rows) or (0,)))
+            cells = [(c.type, c.col, c.row) for c in grid for _ in range(episodes)]
             if cells:
                 env = ParkourEnv(eval_env_config(base, len(cells), steps, speed, seed))
                 env.col[:] = torch.tensor([c for _, c, _ in cells])
