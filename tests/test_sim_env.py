@@ -467,6 +467,39 @@ def test_randomization_and_delay_run() -> None:
     assert torch.isfinite(rew).all()
 
 
+def test_engine_delay_is_bit_identical_to_the_ctrl_schedule() -> None:
+    """MuJoCo's actuator history (one batch call per control step) against ctrl written before
+    each of the 4 physics steps: same observations, rewards, dones and state, through resets."""
+    rand = {k: True for k in ("friction", "base_mass", "base_com", "pd_gains", "joint_offsets", "pushes",
+                              "actuator_delay")} | {"actuator_delay_steps": [0, 3]}
+    envs = [make_env(6, randomization=rand | {"delay_in_engine": engine}, terminations={"episode_length_s": 0.3})
+            for engine in (True, False)]
+    assert envs[0].engine_delay and not envs[1].engine_delay
+    calls = {"n": 0}
+    step = envs[0].backend.batch.step
+
+    def counted(*a, **k):
+        calls["n"] += 1
+        return step(*a, **k)
+
+    envs[0].backend.batch.step = counted
+    g = torch.Generator().manual_seed(0)
+    resets, delays = 0, set(envs[0].delay.tolist())
+    for _ in range(40):
+        act = torch.randn(6, 29, generator=g) * 0.5
+        (oa, ra, da, _), (ob, rb, db, _) = (e.step(act) for e in envs)
+        for k in oa.keys():
+            assert torch.equal(oa[k], ob[k]), k
+        assert torch.equal(ra, rb) and torch.equal(da, db)
+        resets += int(da.sum())
+        delays |= set(envs[0].delay.tolist())
+    assert delays == {0, 1, 2, 3}  # every delay was exercised
+    assert resets >= 6  # 0.3 s episodes: every env restarted at least once
+    assert torch.equal(envs[0].backend.state("qpos"), envs[1].backend.state("qpos"))
+    assert calls["n"] == 40  # one batch call per control step
+
+
+
 def test_mcap_recording_decodes(tmp_path) -> None:
     from mcap.reader import make_reader
     from mcap_protobuf.decoder import DecoderFactory

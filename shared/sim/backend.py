@@ -57,6 +57,17 @@ class PhysicsBackend(ABC):
         Positions and velocities of the derived fields are current at the new state.
         """
 
+    supports_engine_delay: bool = False
+    """Whether ``set_actuator_delay`` works: the model's actuators keep a ctrl history (``nsample``)."""
+
+    def set_actuator_delay(self, ids: torch.Tensor, steps: torch.Tensor) -> None:
+        """Delay the ctrl of envs ``ids`` by ``steps`` [len(ids)] physics steps inside the engine."""
+        raise NotImplementedError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
+
+    def hold_ctrl_history(self, ids: torch.Tensor) -> None:
+        """Fill the ctrl history of envs ``ids`` with their current ctrl (after a reset: no stale targets)."""
+        raise NotImplementedError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
+
     @abstractmethod
     def reset(self, ids: torch.Tensor) -> None:
         """Reset envs ``ids`` to the model's defaults (the caller then writes state and calls forward)."""
@@ -64,6 +75,14 @@ class PhysicsBackend(ABC):
     @abstractmethod
     def forward(self, ids: torch.Tensor) -> None:
         """Recompute the derived fields of envs ``ids`` from their state."""
+
+
+def add_ctrl_history(spec: mujoco.MjSpec, nsample: int) -> None:
+    """Give every actuator a zero-order-hold history of its last ``nsample`` ctrl samples (MuJoCo's
+    actuator delay: the force uses the sample ``actuator_delay`` seconds old)."""
+    for a in spec.actuators:
+        a.nsample = nsample
+        a.interp = 0  # zero-order hold: a delayed target applies unchanged, as the robot's PD sees it
 
 
 def add_contact_force_sensor(spec: mujoco.MjSpec, site: str) -> None:

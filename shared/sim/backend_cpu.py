@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import warnings
 
 import mujoco
@@ -76,6 +77,37 @@ class CpuBackend(PhysicsBackend):
         failed |= count > self._warnings
         self._warnings = count
         return torch.from_numpy(failed)
+
+    @property
+    def supports_engine_delay(self) -> bool:
+        return bool(self.model.nhistory) and bool((self.model.actuator_history[:, 0] > 0).all())
+
+    def set_actuator_delay(self, ids: torch.Tensor, steps: torch.Tensor) -> None:
+        if not self.supports_engine_delay:
+            super().set_actuator_delay(ids, steps)
+        if len(ids):
+            # (d - 0.5) steps, not d: the zero-order hold then reads the sample d steps old with half
+            # a step of margin against the round-off of the accumulated sim time; 0 = the current ctrl
+            d = steps.cpu().numpy().astype(np.float64)
+            delay = np.where(d > 0, (d - 0.5) * self.model.opt.timestep, 0.0)
+            self.batch.expand("actuator_delay")[ids.cpu().numpy()] = delay[:, None]
+
+    def hold_ctrl_history(self, ids: torch.Tensor) -> None:
+        if not self.supports_engine_delay:
+            super().hold_ctrl_history(ids)
+        if len(ids):
+            idx = ids.cpu().numpy()[:, None]
+            slots, owner = self._history_slots
+            self.batch.bind("history")[idx, slots] = self.batch.bind("ctrl")[idx, owner]
+
+    @functools.cached_property
+    def _history_slots(self) -> tuple[np.ndarray, np.ndarray]:
+        """([1, K] history slots of the ctrl values, [1, K] the actuator of each): per actuator the
+        history is [2 bookkeeping slots, nsample times, nsample values]."""
+        m = self.model
+        slots = [np.arange(adr + 2 + ns, adr + 2 + 2 * ns) for adr, ns in zip(m.actuator_historyadr, m.actuator_history[:, 0])]
+        owner = [np.full(len(s), a) for a, s in enumerate(slots)]
+        return np.concatenate(slots)[None], np.concatenate(owner)[None]
 
     def reset(self, ids: torch.Tensor) -> None:
         if len(ids):

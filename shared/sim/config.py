@@ -397,6 +397,11 @@ class RandomizationConfig:
     """Per-episode delay of the PD targets."""
     actuator_delay_steps: tuple[int, int] = (0, 2)
     """Delay range (physics steps)."""
+    delay_in_engine: bool = True
+    """Simulate the delay with MuJoCo's actuator history (a per-env ``actuator_delay``), so the four
+    physics steps of a control step are one batch call; False writes ctrl before each physics step
+    instead (four calls). Bit-identical results (tests/test_sim_env.py). Backends without the
+    history (MuJoCo-Warp here) always use the ctrl schedule."""
     reset_joint_pos: float = 0.1
     """Half-width (rad) of the reset joint position noise (FACTS §5)."""
     reset_base_vel: float = 0.2

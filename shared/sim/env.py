@@ -44,7 +44,7 @@ from shared.g1 import (
 )
 from shared.heightfield import Heightfield
 from shared.sim import commands, curriculum, observations, randomization, rewards, terminations
-from shared.sim.backend import add_contact_force_sensor, make_backend
+from shared.sim.backend import add_contact_force_sensor, add_ctrl_history, make_backend
 from shared.sim.config import EnvConfig
 from shared.sim.depth import DepthCamera
 from shared.sim.heightmap import HeightMap, scan_pattern
@@ -109,6 +109,12 @@ class ParkourEnv(VecEnv):
         # model and physics
         spec = build_mujoco_spec(field)
         add_contact_force_sensor(spec, IMU_SITE)
+        rc = cfg.randomization
+        self.engine_delay = (rc.actuator_delay and rc.actuator_delay_steps[1] > 0 and rc.delay_in_engine
+                             and cfg.backend == "cpu")
+        """Whether MuJoCo's actuator history applies the delay (else a ctrl schedule, one call per physics step)."""
+        if self.engine_delay:
+            add_ctrl_history(spec, DECIMATION)
         self.model = spec.compile()
         """The MjModel every env is a copy of."""
         self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev)
@@ -265,7 +271,7 @@ class ParkourEnv(VecEnv):
         # the target in true joint space is the commanded one minus the offset.
         target = self.default_joint_pos - self.joint_offsets + a * self.action_scale
         rc = cfg.randomization
-        if rc.actuator_delay and rc.actuator_delay_steps[1] > 0:
+        if rc.actuator_delay and rc.actuator_delay_steps[1] > 0 and not self.engine_delay:
             sched = randomization.ctrl_schedule(self.targets, target, self.delay, self.decimation).double()
             failed = self.backend.step(self.decimation, sched)
         else:
@@ -482,9 +488,13 @@ class ParkourEnv(VecEnv):
             randomization.joint_offsets(self.joint_offsets, ids, rc, g)
         if rc.actuator_delay:
             randomization.actuator_delay(self.delay, ids, rc, g)
+            if self.engine_delay:
+                b.set_actuator_delay(ids, self.delay[ids])
         target = self.default_joint_pos - self.joint_offsets[ids]  # the encoders read the default pose
         ctrl[ids] = target.to(ctrl.dtype)
         self.targets[ids] = target
+        if self.engine_delay:
+            b.hold_ctrl_history(ids)  # a delayed first step holds the reset target, not the reset's zeros
         b.forward(ids)
 
         # buffers
