@@ -105,7 +105,8 @@ class CpuBackend(PhysicsBackend):
         """([1, K] history slots of the ctrl values, [1, K] the actuator of each): per actuator the
         history is [2 bookkeeping slots, nsample times, nsample values]."""
         m = self.model
-        slots = [np.arange(adr + 2 + ns, adr + 2 + 2 * ns) for adr, ns in zip(m.actuator_historyadr, m.actuator_history[:, 0])]
+        slots = [np.arange(adr + 2 + ns, adr + 2 + 2 * ns)
+                 for adr, ns in zip(m.actuator_historyadr, m.actuator_history[:, 0], strict=True)]
         owner = [np.full(len(s), a) for a, s in enumerate(slots)]
         return np.concatenate(slots)[None], np.concatenate(owner)[None]
 
