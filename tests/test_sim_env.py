@@ -467,14 +467,18 @@ def test_randomization_and_delay_run() -> None:
     assert torch.isfinite(rew).all()
 
 
-def test_engine_delay_is_bit_identical_to_the_ctrl_schedule() -> None:
-    """MuJoCo's actuator history (one batch call per control step) against ctrl written before
-    each of the 4 physics steps: same observations, rewards, dones and state, through resets."""
+@pytest.mark.parametrize("fast, reference", [({}, {"randomization": {"delay_in_engine": False}}),
+                                             ({}, {"persistent_physics": False})], ids=["engine_delay", "persistent"])
+def test_physics_speedups_are_bit_identical(fast: dict, reference: dict) -> None:
+    """The speed-ups of the CPU step against the plain path: MuJoCo's actuator history (one batch
+    call per control step) against ctrl written before each of the 4 physics steps, and one MjData
+    per env against a shared one. Same observations, rewards, dones and state, through resets."""
     rand = {k: True for k in ("friction", "base_mass", "base_com", "pd_gains", "joint_offsets", "pushes",
                               "actuator_delay")} | {"actuator_delay_steps": [0, 3]}
-    envs = [make_env(6, randomization=rand | {"delay_in_engine": engine}, terminations={"episode_length_s": 0.3})
-            for engine in (True, False)]
-    assert envs[0].engine_delay and not envs[1].engine_delay
+    envs = [make_env(6, terminations={"episode_length_s": 0.3}, **(over | {"randomization": rand | over.get(
+        "randomization", {})})) for over in (fast, reference)]
+    assert envs[0].engine_delay and envs[0].backend.batch.persistent
+    assert not (envs[1].engine_delay and envs[1].backend.batch.persistent)
     calls = {"n": 0}
     step = envs[0].backend.batch.step
 
@@ -496,7 +500,7 @@ def test_engine_delay_is_bit_identical_to_the_ctrl_schedule() -> None:
     assert delays == {0, 1, 2, 3}  # every delay was exercised
     assert resets >= 6  # 0.3 s episodes: every env restarted at least once
     assert torch.equal(envs[0].backend.state("qpos"), envs[1].backend.state("qpos"))
-    assert calls["n"] == 40  # one batch call per control step
+    assert calls["n"] == 40  # the fast path: one batch call per control step
 
 
 

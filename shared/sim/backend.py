@@ -93,12 +93,12 @@ def add_contact_force_sensor(spec: mujoco.MjSpec, site: str) -> None:
 
 
 def make_backend(kind: str, model: mujoco.MjModel, num_envs: int, *, nthread: int = 0,
-                 device: str | torch.device = "cpu") -> PhysicsBackend:
-    """Backend ``kind`` ("cpu" or "warp") for ``num_envs`` copies of ``model``."""
+                 device: str | torch.device = "cpu", persistent: bool = True) -> PhysicsBackend:
+    """Backend ``kind`` ("cpu" or "warp") for ``num_envs`` copies of ``model`` (``persistent``: CPU only)."""
     if kind == "cpu":
         from shared.sim.backend_cpu import CpuBackend
 
-        return CpuBackend(model, num_envs, nthread=nthread)
+        return CpuBackend(model, num_envs, nthread=nthread, persistent=persistent)
     if kind == "warp":
         from shared.sim.backend_warp import WarpBackend
 

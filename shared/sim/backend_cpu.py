@@ -18,11 +18,13 @@ _MODEL_CONST_FIELDS = ("body_mass", "body_ipos")  # read by mj_setConst
 class CpuBackend(PhysicsBackend):
     """N simulations in one ``Batch``; tensors are zero-copy views of the batch's arrays."""
 
-    def __init__(self, model: mujoco.MjModel, num_envs: int, nthread: int = 0):
+    def __init__(self, model: mujoco.MjModel, num_envs: int, nthread: int = 0, persistent: bool = True):
         self.model = model
         self.num_envs = num_envs
         self.device = torch.device("cpu")
-        self.batch = Batch(model, num_envs, nthread=nthread)
+        # persistent: one MjData per env, so a step continues from the stages the last call computed
+        # (EnvConfig.persistent_physics)
+        self.batch = Batch(model, num_envs, nthread=nthread, persistent=persistent)
         """The MuJoCo batch (nsim = num_envs)."""
         self._state = {k: torch.from_numpy(self.batch.bind(k)) for k in STATE_FIELDS}
         with warnings.catch_warnings():  # outputs are read-only views; the env never writes them

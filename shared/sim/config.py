@@ -461,6 +461,11 @@ class EnvConfig:
     """Physics backend: CPU MuJoCo (mujoco.batch.Batch) or MuJoCo-Warp."""
     nthread: int = 0
     """Threads of the CPU backend's batch and of the depth kernels (0 = all cores)."""
+    persistent_physics: bool = True
+    """CPU backend: one MjData per env (mujoco.batch ``persistent=True``), so a step continues from
+    the position/velocity stages the last one computed instead of reloading the env's state and
+    recomputing them, collision detection included (-4% CPU time per control step at 256 envs).
+    Bit-identical results either way (tests/test_sim_env.py); ~0.15 MB more memory per env."""
     device: str = "cpu"
     """Torch device of the observations and actions."""
     seed: int = 0

@@ -117,7 +117,8 @@ class ParkourEnv(VecEnv):
             add_ctrl_history(spec, DECIMATION)
         self.model = spec.compile()
         """The MjModel every env is a copy of."""
-        self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev)
+        self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev,
+                                    persistent=cfg.persistent_physics)
         """The physics backend (all envs, one batched call)."""
         m = self.model
         body = lambda name: m.body(name).id  # noqa: E731
