@@ -1,6 +1,6 @@
 """Control steps/s of the G1 parkour env at 64, 256 and 1024 envs, proprioception only and with
-depth, each beside the raw batched physics rate (mujoco.batch.Batch.step of the same model and
-env count, 4 physics steps per control step) measured in the same run.
+depth, each beside the raw batched physics rate (a plain mujoco.batch.Batch of the same model, env
+count and threads, given the env's state, 4 physics steps per call) measured in the same run.
 
 Writes artifacts/bench/env_step.json: steps_per_s_{proprio,depth}_<N>, raw_steps_per_s_<N>,
 ratio_proprio_vs_raw_<N> (target >= 0.7 at 256), ratio_depth_overhead_<N> (extra time of the
@@ -74,8 +74,9 @@ def main() -> None:
                                                    "depth": {"enabled": mode == "depth"}}))
                 for mode in ("proprio", "depth")}
         actions = torch.zeros(n, envs["proprio"].num_actions)
-        batch = envs["proprio"].backend.batch
-        fns = {"raw": lambda b=batch, k=envs["proprio"].decimation: b.step(nstep=k),
+        # the yardstick: a plain Batch (shared MjData, nothing bound), synced to the env's state each repeat
+        raw = envs["proprio"].backend.raw_twin()
+        fns = {"raw": lambda b=raw, k=envs["proprio"].decimation: b.step(nstep=k),
                "proprio": lambda e=envs["proprio"], a=actions: e.step(a),
                "depth": lambda e=envs["depth"], a=actions: e.step(a)}
         spent = {"cast": 0.0, "render": 0.0}
@@ -87,6 +88,7 @@ def main() -> None:
         # interleaved repeats: the three see the same machine load; medians, not the best
         for _ in range(args.repeats):
             row = {}
+            envs["proprio"].backend.sync_twin(raw)
             for k, f in fns.items():
                 spent.update(cast=0.0, render=0.0)
                 row[k], row[f"cores_{k}"] = rate(f, n, args.steps)

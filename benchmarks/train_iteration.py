@@ -17,8 +17,8 @@ update: ``update_actor_forward``, ``update_critic_forward``, ``update_prediction
 ``update_other``.
 
 Headline figures: ``samples_per_s_end_to_end`` (num_envs x num_steps_per_env / iteration wall
-time), ``raw_physics_steps_per_s`` (mujoco.batch.Batch.step of the training env's own batch,
-4 physics steps per control step, measured between iterations), and
+time), ``raw_physics_steps_per_s`` (a plain mujoco.batch.Batch of the training env's model, env
+count and threads, given the env's state, 4 physics steps per call, measured between iterations), and
 ``ratio_train_vs_raw_physics`` (target >= 0.15). Every figure is the median of interleaved
 repeats (not the best: this machine is shared).
 
@@ -207,7 +207,7 @@ def main() -> None:
         runner = TrainRunner(env, cfg.rsl_rl_cfg(str(motions), cfg.device), log_dir=None, device=cfg.device)
         timers = Timers()
         instrument(env, runner, timers)
-        batch = env.backend.batch
+        raw_batch = env.backend.raw_twin()  # a plain Batch given the env's state: the raw-physics yardstick
         samples = cfg.env.num_envs * cfg.num_steps_per_env
         runner.learn(1, init_at_random_ep_len=True)  # warm-up: first calls, allocations
         rows: list[dict[str, float]] = []
@@ -217,9 +217,10 @@ def main() -> None:
             runner.learn(1)
             wall = time.perf_counter() - t0
             parts = split(timers.t, wall)
+            env.backend.sync_twin(raw_batch)
             t1 = time.perf_counter()
             for _ in range(cfg.num_steps_per_env):
-                batch.step(nstep=env.decimation)
+                raw_batch.step(nstep=env.decimation)
             raw = samples / (time.perf_counter() - t1)
             rows.append({"iteration_s": wall, "raw_physics_steps_per_s": raw, **{f"{k}_s": v for k, v in parts.items()}})
             print(f"train_iteration: repeat {r + 1}/{args.repeats}: {wall:.2f} s, {samples / wall:.0f} samples/s, "

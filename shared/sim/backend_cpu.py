@@ -112,6 +112,16 @@ class CpuBackend(PhysicsBackend):
         owner = [np.full(len(s), a) for a, s in enumerate(slots)]
         return np.concatenate(slots)[None], np.concatenate(owner)[None]
 
+    def raw_twin(self) -> Batch:
+        """A plain ``Batch`` (shared MjData, no bound fields) of the same model, env count and threads:
+        the raw-physics yardstick of the benchmarks. ``sync_twin`` copies this backend's state into it."""
+        return Batch(self.model, self.num_envs, nthread=self.batch.nthread)
+
+    def sync_twin(self, twin: Batch) -> None:
+        """Give ``twin`` this backend's state (the same contacts, so the same physics cost)."""
+        for k in STATE_FIELDS:
+            twin.bind(k)[:] = self.batch.bind(k)
+
     def reset(self, ids: torch.Tensor) -> None:
         if len(ids):
             idx = np.sort(ids.cpu().numpy()).astype(np.int32)
