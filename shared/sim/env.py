@@ -178,7 +178,10 @@ class ParkourEnv(VecEnv):
         self.air_time = z(2)
         self.contact_time = z(2)
         self.prev_base_xy, self.prev_foot_xy = z(2), z(2, 2)
-        self.reward_sums: dict[str, torch.Tensor] = {}
+        terms = [k for k, w in cfg.rewards.weights().items() if w != 0.0]
+        self._reward_sum_buf = torch.zeros(len(terms), n, device=dev)  # [K, N]: one add per step, one mean per reset
+        self.reward_sums: dict[str, torch.Tensor] = dict(zip(terms, self._reward_sum_buf, strict=True))
+        """Term -> [N] weighted reward summed over the episode so far (views of one [K, N] buffer)."""
         self.unstable_total = 0
         """Envs reset because their physics failed, since construction."""
         self.metrics = EpisodeMetrics(n, len(self.tiles.type_names), self.tiles.num_rows, dev)
@@ -249,8 +252,7 @@ class ParkourEnv(VecEnv):
         """Start a new episode in every env (same rows, fresh spawns and randomisation); the observations."""
         all_ids = torch.arange(self.num_envs, device=self.device)
         with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
-            for v in self.reward_sums.values():
-                v.zero_()
+            self._reward_sum_buf.zero_()
             self.metrics.discard()
             self._reset_envs(all_ids)
             self._obs = self._observe(self._read_state(), all_ids)
@@ -310,8 +312,8 @@ class ParkourEnv(VecEnv):
         # rewards with the command the policy acted on
         reward, parts = rewards.compute(s, cfg.rewards, self.reward_consts | {"terminated": terminated}, self.dt)
         reward = torch.where(unstable, torch.zeros_like(reward), reward)
-        for k, v in parts.items():
-            self.reward_sums[k] = self.reward_sums.get(k, torch.zeros(n, device=dev)) + v
+        if parts:
+            self._reward_sum_buf += torch.stack([parts[k] for k in self.reward_sums])
 
         # goals, metrics, command for the next step
         base_xy = s.base_pos[:, :2]
@@ -358,13 +360,14 @@ class ParkourEnv(VecEnv):
         """Push the new frames (fill the history of just-reset envs) and assemble the groups."""
         oc = self.cfg.observations
         gen = self.generator if oc.noise else None
-        pf = observations.policy_frame(s, oc.noise_scale if oc.noise else 0.0, gen)
+        noisy = oc.noise and oc.noise_scale > 0
+        pf = observations.policy_frame(s, oc.noise_scale if noisy else 0.0, gen)
         af = observations.amp_frame(s)
         self.policy_history.push(pf)
         self.amp_history.push(af)
         self.policy_history.fill(fresh, pf[fresh])
         self.amp_history.fill(fresh, af[fresh])
-        groups = {"policy": self.policy_history.flat(), "critic": observations.critic_frame(s),
+        groups = {"policy": self.policy_history.flat(), "critic": observations.critic_frame(s, None if noisy else pf),
                   "amp": self.amp_history.flat(),
                   "height_scan": observations.height_scan(s, self.hmap, self.scan_pattern, oc.height_scan.clip)}
         if self.depth_camera is not None:
@@ -413,9 +416,9 @@ class ParkourEnv(VecEnv):
         """Scalars for rsl-rl's logger from the episodes ending now; updates the curriculum."""
         log: dict[str, float] = {}
         length_s = (self.episode_length_buf[ids].float() * self.dt).clamp(min=self.dt)
-        for k, v in self.reward_sums.items():
-            log[f"/reward/{k}"] = float((v[ids] / length_s).mean())
-            v[ids] = 0
+        means = (self._reward_sum_buf[:, ids] / length_s).mean(-1).tolist()
+        log |= {f"/reward/{k}": m for k, m in zip(self.reward_sums, means, strict=True)}
+        self._reward_sum_buf[:, ids] = 0
         success = self.goal_reached[ids] & ~terminated[ids]
         type_id = self.tiles.type_id[self.tile[ids]]
         vel = ids[self.velocity_mode[ids] & ~self.standing[ids]]

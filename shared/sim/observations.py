@@ -34,9 +34,11 @@ def policy_frame(s: MdpState, noise_scale: float, generator: torch.Generator | N
     return torch.cat(out, dim=-1)
 
 
-def critic_frame(s: MdpState) -> torch.Tensor:
-    """[N, 99]: the noise-free o_t followed by the base linear velocity (privileged)."""
-    return torch.cat([policy_frame(s, 0.0, None), s.base_lin_vel], dim=-1)
+def critic_frame(s: MdpState, clean_frame: torch.Tensor | None = None) -> torch.Tensor:
+    """[N, 99]: the noise-free o_t (``clean_frame`` if already computed) followed by the base linear
+    velocity (privileged)."""
+    clean = policy_frame(s, 0.0, None) if clean_frame is None else clean_frame
+    return torch.cat([clean, s.base_lin_vel], dim=-1)
 
 
 def amp_frame(s: MdpState) -> torch.Tensor:
