@@ -60,11 +60,26 @@ def test_vecenv_interface_and_obs_dims(env4: ParkourEnv) -> None:
     # the terminal AMP state equals the newest AMP frame for envs that did not reset
     assert torch.allclose(extras["amp_terminal"][alive], obs["amp"][alive, -67:])
     assert 0.0 <= float(obs["depth"].min()) and float(obs["depth"].max()) <= 1.0
+    # the critic's noise-free o_t is the policy's newest frame (env4 has no observation noise)
+    assert torch.equal(obs["critic"][:, :96], obs["policy"][:, -96:])
+    # the episode sums of the weighted terms: one per nonzero weight, all finite
+    weights = {k for k, w in env.cfg.rewards.weights().items() if w != 0.0}
+    assert set(env.reward_sums) == weights and all(torch.isfinite(v).all() for v in env.reward_sums.values())
     # the kernels were compiled at construction for the argument types the steps pass (no JIT in a step)
     from shared.sim.depth_image import process_depth
     from shared.sim.raycast import cast_depth
 
     assert len(cast_depth.signatures) == 1 and len(process_depth.signatures) == 1
+
+
+def test_critic_frame_is_noise_free_under_observation_noise() -> None:
+    from shared.sim import observations
+
+    env = make_env(2, observations={"noise": True})
+    obs, _, dones, _ = env.step(torch.zeros(2, 29))
+    assert not dones.any()
+    assert torch.equal(obs["critic"], observations.critic_frame(env.last_state))
+    assert not torch.allclose(obs["critic"][:, :96], obs["policy"][:, -96:])  # the policy's frame is noisy
 
 
 def test_obs_order_matches_paper(env4: ParkourEnv) -> None:
