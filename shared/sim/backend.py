@@ -15,7 +15,8 @@ import torch
 
 STATE_FIELDS = ("qpos", "qvel", "ctrl")
 """State the env writes: live, writable ``[N, n]`` tensors."""
-DERIVED_FIELDS = ("xpos", "xquat", "cfrc_ext", "actuator_force", "qacc", "cam_xpos", "cam_xmat", "site_xpos")
+DERIVED_FIELDS = ("xpos", "xquat", "cfrc_ext", "actuator_force", "qacc", "cam_xpos", "cam_xmat", "site_xpos",
+                  "sensordata")
 """Derived fields the env reads after a step: ``[N, ...]`` tensors refreshed by every call."""
 MODEL_FIELDS = ("geom_friction", "body_mass", "body_ipos", "actuator_gainprm", "actuator_biasprm")
 """Model fields the env randomises per env."""
@@ -74,7 +75,7 @@ def add_contact_force_sensor(spec: mujoco.MjSpec, site: str) -> None:
 
 
 def make_backend(kind: str, model: mujoco.MjModel, num_envs: int, *, nthread: int = 0,
-                 device: str | torch.device = "cpu") -> PhysicsBackend:
+                 device: str | torch.device = "cpu", nconmax: int = 0, njmax: int = 0) -> PhysicsBackend:
     """Backend ``kind`` ("cpu" or "warp") for ``num_envs`` copies of ``model``."""
     if kind == "cpu":
         from shared.sim.backend_cpu import CpuBackend
@@ -83,5 +84,5 @@ def make_backend(kind: str, model: mujoco.MjModel, num_envs: int, *, nthread: in
     if kind == "warp":
         from shared.sim.backend_warp import WarpBackend
 
-        return WarpBackend(model, num_envs, device=device)
+        return WarpBackend(model, num_envs, device=device, nconmax=nconmax or None, njmax=njmax or None)
     raise ValueError(f"backend: expected 'cpu' or 'warp', got {kind!r}")

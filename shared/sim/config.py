@@ -457,7 +457,11 @@ class EnvConfig:
     nthread: int = 0
     """Threads of the CPU backend's batch and of the depth kernels (0 = all cores)."""
     device: str = "cpu"
-    """Torch device of the observations and actions."""
+    """Torch device of the observations and actions (and of MuJoCo-Warp: the same CUDA device)."""
+    warp_nconmax: int = 0
+    """MuJoCo-Warp contacts per env (0 = sized from the model); an overflow names the size to set."""
+    warp_njmax: int = 0
+    """MuJoCo-Warp constraint rows per env (0 = sized from the model)."""
     seed: int = 0
     """Seed of every random draw in the env."""
     action_clip: float = 100.0
@@ -479,5 +483,6 @@ class EnvConfig:
     def __post_init__(self) -> None:
         require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
         require(self.nthread >= 0, "nthread", f"must be >= 0, got {self.nthread}")
+        require(self.warp_nconmax >= 0 and self.warp_njmax >= 0, "warp_nconmax", "buffer sizes must be >= 0")
         require(self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
         require(self.action_clip > 0, "action_clip", f"must be > 0, got {self.action_clip}")

@@ -5,6 +5,8 @@ does), all envs and pixels in one numba kernel (``raycast.cast_depth``) that int
 exactly with MuJoCo's triangulated heightfield. Depth is the distance to the image plane (along
 the optical axis), in [near, far]; misses read as ``far``. Noise, blur, normalisation and latency
 follow in a second kernel (``depth_image.process_depth``) fed with torch's random draws.
+With ``kernels="warp"`` (the warp backend) both run as Warp kernels on the env's device instead
+(``depth_device``): the same algorithm and draws, no host copy of poses or images.
 """
 
 from __future__ import annotations
@@ -45,8 +47,12 @@ class DepthCamera:
     """
 
     def __init__(self, cfg: DepthConfig, hmap: HeightMap, num_envs: int, generator: torch.Generator,
-                 device: torch.device | str = "cpu", threads: int = 0):
+                 device: torch.device | str = "cpu", threads: int = 0, kernels: str = "numba"):
+        if kernels not in ("numba", "warp"):
+            raise ValueError(f"depth kernels: expected 'numba' or 'warp', got {kernels!r}")
         self.cfg = cfg
+        self.kernels = kernels
+        """"numba" (host kernels) or "warp" (device kernels, ``depth_device``)."""
         self.threads = threads
         """numba threads of the kernels (0 = all cores)."""
         self.generator = generator
@@ -77,6 +83,12 @@ class DepthCamera:
         """[N, K, 1, rows, cols] the last K undelayed images, oldest first (post path only)."""
         self.last_output = torch.ones(n, 1, rows, cols, device=device)
         """[N, 1, rows, cols] the image the policy saw last step (frozen frames repeat it)."""
+        self.device_depth = None
+        if kernels == "warp":
+            from shared.sim.depth_device import DeviceDepth
+
+            self.device_depth = DeviceDepth(self._blocks, self._grid, self._rays, cfg.near, cfg.far, device)
+            return
         # compile (or load from numba's cache) now, so that the first step is not a JIT compile
         self._cast(np.zeros((1, 3)), np.eye(3)[None])
         one = np.ones((1, rows, cols), np.float32)
@@ -114,6 +126,8 @@ class DepthCamera:
         if jitter and self.cfg.noise.pose_jitter:
             pos = pos + torch.einsum("nij,nj->ni", rot, self.jitter_pos.double())
             rot = rot @ self.jitter_rot.double()
+        if self.device_depth is not None:
+            return self.device_depth.cast(pos, rot).view(-1, *self.shape)
         d = torch.from_numpy(self._cast(pos.cpu().numpy(), rot.cpu().numpy()))
         return d.to(self.rays.device).view(-1, *self.shape)
 
@@ -134,10 +148,17 @@ class DepthCamera:
                    else torch.zeros(0, 2, 0, 0))
         normal = torch.randn(n, rows, cols, generator=g, device=raw.device) if std > 0 else torch.zeros(0, 0, 0)
         delayed = self.delayed if fresh is None else self.delayed & ~fresh  # all False without latency
-        previous = self.previous.cpu()
-        out = np.empty((n, rows, cols), np.float32)
         # the post path does the latency itself (K frames), so the kernel's 1-frame latency is off there
         kernel_delayed = torch.zeros_like(delayed) if self.post else delayed
+        if self.device_depth is not None:
+            image = self.device_depth.process(raw[:, 0], uniform, normal, edge_p, nz.edge_threshold, drop_p, std,
+                                              cfg.blur, kernel_delayed, self.previous.view(n, rows, cols))[:, None]
+            if self.post:
+                image = self._post_process(image, delayed, fresh)
+            self.last_output = image
+            return image
+        previous = self.previous.cpu()
+        out = np.empty((n, rows, cols), np.float32)
         with numba_threads(self.threads):
             process_depth(raw.cpu().numpy()[:, 0], uniform.cpu().numpy(), normal.cpu().numpy(), float(edge_p),
                           float(nz.edge_threshold), float(drop_p), float(std), float(cfg.near), float(cfg.far),

@@ -111,7 +111,8 @@ class ParkourEnv(VecEnv):
         add_contact_force_sensor(spec, IMU_SITE)
         self.model = spec.compile()
         """The MjModel every env is a copy of."""
-        self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev)
+        self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev,
+                                    nconmax=cfg.warp_nconmax, njmax=cfg.warp_njmax)
         """The physics backend (all envs, one batched call)."""
         m = self.model
         body = lambda name: m.body(name).id  # noqa: E731
@@ -183,8 +184,10 @@ class ParkourEnv(VecEnv):
         self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
                                          cfg.observations.height_scan.resolution, dev)
         depth_gen = (torch.Generator(device=dev).manual_seed(cfg.seed + 1) if cfg.depth.noise.own_generator else g)
-        self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread) if cfg.depth.enabled
-                             else None)
+        # with the warp backend the depth kernels run on its device too (no pose/image round trip to the host)
+        self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread,
+                                         kernels="warp" if cfg.backend == "warp" else "numba")
+                             if cfg.depth.enabled else None)
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None

@@ -1,0 +1,41 @@
+"""Warp's process-wide setup (the ``[gpu]`` extra): the kernel cache location, then ``wp.init``.
+
+Kernel compilation is the slow part of a first warp run (~40 s for MuJoCo-Warp on 2 cores), so the
+cache goes where it is chosen, not wherever warp defaults: ``WARP_CACHE_PATH`` when set (``make test``
+points it into the venv, so a fresh clone compiles once and every later run reuses it), else the user
+cache ``$XDG_CACHE_HOME/parkourformer/warp`` (``~/.cache/...``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import warp as wp
+
+
+def cache_dir() -> Path:
+    """Where compiled warp kernels are kept."""
+    if "WARP_CACHE_PATH" in os.environ:
+        return Path(os.environ["WARP_CACHE_PATH"])
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return base / "parkourformer" / "warp"
+
+
+def init() -> None:
+    """Point warp at ``cache_dir()`` and initialise it (a no-op after the first call)."""
+    if wp.config.kernel_cache_dir is None:
+        wp.config.kernel_cache_dir = str(cache_dir())
+    wp.config.quiet = True
+    wp.init()
+
+
+def torch_stream(device):
+    """Context that queues warp launches on torch's current stream of ``device`` (CUDA), so they run after
+    the torch ops before them and before those after, with no host sync; on the CPU device, the CPU."""
+    import torch
+
+    dev = torch.device(device)
+    if dev.type == "cuda":
+        return wp.ScopedStream(wp.stream_from_torch(dev))
+    return wp.ScopedDevice("cpu")
