@@ -4,6 +4,9 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+# Warp's compiled kernels (the [gpu] extra's MuJoCo-Warp tests): kept in the venv, so a fresh clone
+# compiles them once (~40 s on 2 cores) and later runs reuse them; `make clean-venv` drops them too.
+export WARP_CACHE_PATH ?= $(abspath $(VENV))/warp-cache
 
 .PHONY: test run bench lint setup clean-venv
 
@@ -12,7 +15,7 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[pipeline,dev]'
+	$(BIN)/python -m pip install --quiet -e '.[pipeline,dev,gpu]'
 	touch $(STAMP)
 
 test: $(STAMP)

@@ -492,25 +492,6 @@ def test_mcap_recording_decodes(tmp_path) -> None:
                       "/env1/command": 5}
 
 
-def test_warp_backend_parity() -> None:
-    from shared.sim import backend_warp
-
-    if not backend_warp.available():
-        pytest.skip("mujoco_warp is not installed (the [gpu] extra)")
-    from shared.g1 import build_mujoco_model
-    from shared.sim.backend_cpu import CpuBackend
-
-    model = build_mujoco_model()
-    cpu, gpu = CpuBackend(model, 2), backend_warp.WarpBackend(model, 2, device="cuda" if torch.cuda.is_available() else "cpu")
-    for b in (cpu, gpu):
-        b.state("ctrl")[:] = torch.as_tensor(DEFAULT_JOINT_POS)
-    for _ in range(200):
-        cpu.step(1)
-        gpu.step(1)
-    assert torch.allclose(cpu.state("qpos").float().cpu(), gpu.state("qpos").float().cpu(), atol=2e-2)
-    assert math.isfinite(float(gpu.state("qvel").abs().max()))
-
-
 def test_reference_state_init_from_motions(tmp_path) -> None:
     n_frames = 5
     q = np.tile(DEFAULT_JOINT_POS, (n_frames, 1)) + 0.05

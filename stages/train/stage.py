@@ -32,6 +32,7 @@ from shared.models import export_onnx
 from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
+from shared.sim.device import resolve_device
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import EvalEnvs, Evaluation
@@ -102,9 +103,10 @@ def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: s
 def run(cfg: TrainConfig, ctx: StageContext) -> None:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
-    world = int(os.environ.get("WORLD_SIZE", "1"))
     rank = int(os.environ.get("RANK", "0"))
-    device = f"cuda:{os.environ.get('LOCAL_RANK', '0')}" if world > 1 else cfg.device
+    device = str(resolve_device(cfg.device))  # cuda:LOCAL_RANK per torchrun rank, for torch and warp alike
+    if device.startswith("cuda"):
+        torch.cuda.set_device(device)  # NCCL and bare .cuda() calls follow the rank's GPU
 
     tiles = ctx.out("train_tiles.parquet")
     n_tiles = select_tiles(ctx.dep(TILES), tiles, cfg.terrain_types, cfg.max_row)
