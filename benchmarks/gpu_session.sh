@@ -4,7 +4,8 @@
 #      64 MiB carry (`split -b 60M x.whl x.whl.part-`) is joined first; the project itself runs from the
 #      checkout (PYTHONPATH), against the machine's own CUDA torch;
 #   2. check that everything the env and the trainer import is there (else: $OUT/missing.txt, exit 3);
-#   3. the upstream artifacts train needs, if absent (terrain: paper profile; motions: smoke profile,
+#   3. the backend parity test on the GPU (WARP_TEST_DEVICE=cuda: the CUDA-graph step vs the CPU backend),
+#      then the upstream artifacts train needs, if absent (terrain: paper profile; motions: smoke profile,
 #      enough for a throughput run);
 #   4. benchmarks/env_step.py --backend warp --device cuda: 1024 and 4096 envs, proprio and depth, vs raw
 #      mujoco_warp.step  ->  $OUT/env_step_warp.json;
@@ -36,7 +37,8 @@ fi
 $PY - "$OUT" <<'EOF'
 import importlib, sys
 mods = ["torch", "mujoco", "mujoco_warp", "warp", "rsl_rl", "tensordict", "numba", "pyarrow", "yaml", "click",
-        "blake3", "rich", "scipy", "pinocchio", "onnx", "matplotlib", "tensorboard", "trimesh", "mcap", "cv2"]
+        "blake3", "rich", "scipy", "pinocchio", "onnx", "matplotlib", "tensorboard", "trimesh", "mcap", "cv2",
+        "pytest"]
 missing = []
 for m in mods:
     try:
@@ -53,7 +55,9 @@ if missing:
 print("imports ok; torch", torch.__version__, torch.cuda.get_device_name(0))
 EOF
 
-# 3. upstream artifacts
+# 3. the CUDA-graph step against the CPU backend, then upstream artifacts
+WARP_TEST_DEVICE=cuda $PY -m pytest -q -p no:cacheprovider tests/test_sim_warp.py -k "backend_step or rank" \
+  | tee "$OUT/cuda_parity.txt" || echo "cuda parity FAILED (see cuda_parity.txt); continuing to the figures"
 [ -f artifacts/terrain_gen/terrain.npz ] || $PY -m shared.pipeline.cli run --to terrain_gen --profile paper
 [ -f artifacts/motion_retarget/motions.parquet ] || $PY -m shared.pipeline.cli run --to motion_retarget --profile smoke
 

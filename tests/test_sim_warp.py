@@ -4,12 +4,16 @@ of the step, and the device each torchrun rank takes.
 
 One module-scoped pair of 4-env envs carries the parity tests: the first MuJoCo-Warp construction
 compiles its kernels (~40 s on 2 cores, cached afterwards in ``warp_runtime.cache_dir()``).
+``WARP_TEST_DEVICE=cuda`` runs the backend-level parity on a GPU as well (the CUDA-graph step, torch's
+stream; ``benchmarks/gpu_session.sh`` does); the env-level tests stay on the CPU device, where torch's
+random draws are the CPU backend's.
 """
 
 from __future__ import annotations
 
 import copy
 import math
+import os
 
 import mujoco
 import numpy as np
@@ -26,6 +30,8 @@ torch.set_num_threads(1)
 
 STEPS = 50
 """Control steps of the parity rollout (1 s at 50 Hz, 200 physics steps)."""
+WARP_DEVICE = os.environ.get("WARP_TEST_DEVICE", "cpu")
+"""Device of the backend-level parity test (warp's CPU device in ``make test``)."""
 RESET_AT, RESET_IDS = 25, [1, 3]
 """Mid-rollout: envs 1 and 3 start new episodes (new spawn and new friction, mass, COM, gains draws)."""
 
@@ -95,15 +101,15 @@ def rollout(terrain) -> dict:
         for k, env in envs.items():
             if t == RESET_AT:
                 with torch.inference_mode():
-                    env._reset_envs(torch.tensor(RESET_IDS))
-            obs, _, dones, _ = env.step(a)
+                    env._reset_envs(torch.tensor(RESET_IDS, device=env.device))
+            obs, _, dones, _ = env.step(a.to(env.device))
             b, r = env.backend, rec[k]
-            r["qpos"].append(b.state("qpos").double().clone())
-            r["cam_pos"].append(b.derived("cam_xpos")[:, env.cam_id].double().clone())
-            r["cam_mat"].append(b.derived("cam_xmat")[:, env.cam_id].double().clone())
-            r["sensor"].append(b.derived("sensordata").double().clone())
-            r["depth"].append(env.depth_camera.raw.clone())
-            r["dones"].append(dones.clone())
+            r["qpos"].append(b.state("qpos").double().cpu().clone())
+            r["cam_pos"].append(b.derived("cam_xpos")[:, env.cam_id].double().cpu().clone())
+            r["cam_mat"].append(b.derived("cam_xmat")[:, env.cam_id].double().cpu().clone())
+            r["sensor"].append(b.derived("sensordata").double().cpu().clone())
+            r["depth"].append(env.depth_camera.raw.cpu().clone())
+            r["dones"].append(dones.cpu().clone())
     out = {k: {f: torch.stack(v) for f, v in r.items()} for k, r in rec.items()}
     out["envs"] = envs
     return out
@@ -155,6 +161,49 @@ def test_warp_sensor_data_and_depth_follow_the_cpu_backend(rollout) -> None:
 
 
 @needs_warp
+def test_backend_step_with_delay_schedule_and_mass_change_matches_cpu() -> None:
+    """Backend to backend, no env: two G1s on flat ground at the origin, 50 control steps of a per-physics-
+    step ctrl schedule (the actuator-delay path, captured in the CUDA graph on a GPU) after a 3 kg heavier
+    pelvis and a 2.5 cm torso COM shift in env 1 only.
+
+    Tolerance: at the origin and standing, float32 vs float64 stays at ~1e-6 m (measured); 1e-4 m is far
+    below what a wrong mass, COM or constant would do (mm within a second), and below the env-level
+    bounds, which include the far-from-origin float32 rounding of the terrain tiles (x ~ -16 m).
+    """
+    from shared.g1 import DEFAULT_JOINT_POS, build_mujoco_model
+    from shared.sim.backend_cpu import CpuBackend
+    from shared.sim.backend_warp import WarpBackend
+
+    model, n = build_mujoco_model(), 2
+    pelvis, torso = model.body("pelvis").id, model.body("torso_link").id
+    cpu, gpu = CpuBackend(model, n, nthread=1), WarpBackend(model, n, device=WARP_DEVICE)
+    stand = torch.as_tensor(DEFAULT_JOINT_POS, dtype=torch.float64).expand(n, 29)
+    for b in (cpu, gpu):
+        b.state("ctrl")[:] = stand.to(b.state("ctrl"))
+        mass, ipos = b.model_field("body_mass"), b.model_field("body_ipos")
+        mass[1, pelvis] += 3.0
+        ipos[1, torso, 0] += 0.025
+        b.model_changed(torch.tensor([1], device=b.device))
+        b.forward(torch.arange(n, device=b.device))
+    phase = torch.linspace(0, math.pi, 29, dtype=torch.float64)
+    err, previous = 0.0, stand
+    for t in range(STEPS):
+        target = stand + 0.2 * torch.sin(2 * math.pi * t / 25 + phase)
+        sched = torch.stack([previous, target, target, target])  # one physics step of delay
+        previous = target
+        cpu.step(4, sched)
+        gpu.step(4, sched.to(gpu.device))
+        err = max(err, float((cpu.state("qpos") - gpu.state("qpos").double().cpu()).abs().max()))
+    assert err < 1e-4, f"qpos error {err:.2e}"
+    # the heavier env sits lower on its springy legs: the change is visible, and both backends agree on it
+    z = cpu.state("qpos")[:, 2]
+    assert float(z[0] - z[1]) > 1e-4
+    cam = (cpu.derived("cam_xpos") - gpu.derived("cam_xpos").double().cpu()).abs().max()
+    assert float(cam) < 1e-4
+    assert not gpu.step(1).any()
+
+
+@needs_warp
 def test_per_env_model_fields_and_derived_constants_match_mujoco(rollout) -> None:
     """After the resets the warp model holds each env's friction, gains, mass and COM (the same as the CPU
     batch's), and the constants mj_setConst derives from mass and COM (subtree masses, inverse weights)
@@ -163,9 +212,9 @@ def test_per_env_model_fields_and_derived_constants_match_mujoco(rollout) -> Non
     fields = ("geom_friction", "body_mass", "body_ipos", "actuator_gainprm", "actuator_biasprm")
     for name in fields:
         c = cpu_env.backend.model_field(name).double()
-        g = warp_env.backend.model_field(name).double()
+        g = warp_env.backend.model_field(name).double().cpu()
         torch.testing.assert_close(g, c, atol=1e-5, rtol=1e-6, msg=name)
-    mass = warp_env.backend.model_field("body_mass")
+    mass = warp_env.backend.model_field("body_mass").cpu()
     assert float((mass[:, warp_env.pelvis_id] - mass[0, warp_env.pelvis_id]).abs().max()) > 0.05  # per env
     m = warp_env.model
     for i in range(warp_env.num_envs):
@@ -173,10 +222,10 @@ def test_per_env_model_fields_and_derived_constants_match_mujoco(rollout) -> Non
         mi.body_mass[:] = cpu_env.backend.model_field("body_mass")[i].numpy()
         mi.body_ipos[:] = cpu_env.backend.model_field("body_ipos")[i].numpy()
         mujoco.mj_setConst(mi, mujoco.MjData(mi))
-        wm = warp_env.backend._model
-        np.testing.assert_allclose(wm["body_subtreemass"][i].numpy(), mi.body_subtreemass, rtol=1e-5)
-        np.testing.assert_allclose(wm["dof_invweight0"][i].numpy(), mi.dof_invweight0, rtol=2e-3, atol=1e-5)
-        np.testing.assert_allclose(wm["body_invweight0"][i].numpy(), mi.body_invweight0, rtol=2e-3, atol=1e-5)
+        wm = {k: v[i].cpu().numpy() for k, v in warp_env.backend._model.items()}
+        np.testing.assert_allclose(wm["body_subtreemass"], mi.body_subtreemass, rtol=1e-5)
+        np.testing.assert_allclose(wm["dof_invweight0"], mi.dof_invweight0, rtol=2e-3, atol=1e-5)
+        np.testing.assert_allclose(wm["body_invweight0"], mi.body_invweight0, rtol=2e-3, atol=1e-5)
 
 
 @needs_warp
@@ -188,7 +237,7 @@ def test_overflow_guard_names_the_buffer_and_the_size_to_set(rollout) -> None:
     env = rollout["envs"]["warp"]
 
     def standing(**sizes) -> WarpBackend:
-        b = WarpBackend(env.model, 2, device="cpu", **sizes)
+        b = WarpBackend(env.model, 2, device="cpu", check_every=1, **sizes)
         b.state("qpos")[:] = env.backend.state("qpos")[:2]
         b.state("ctrl")[:] = env.backend.state("ctrl")[:2]
         b.forward(torch.arange(2))

@@ -199,7 +199,7 @@ class WarpBackend(PhysicsBackend):
         """Launch the decimation loop's CUDA graph (captured on first use) on warp's stream, ordered after
         torch's pending work and before torch's next (stream waits on the device, no host sync)."""
         key = (nstep, sched is not None)
-        torch_stream = wp.stream_from_torch(self.device)
+        torch_stream = warp_runtime.warp_stream(self.device)
         stream = wp.get_stream(self.wp_device)
         if key not in self._graphs:
             with wp.ScopedDevice(self.wp_device):

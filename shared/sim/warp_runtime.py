@@ -30,12 +30,24 @@ def init() -> None:
     wp.init()
 
 
+_STREAMS: dict[int, object] = {}
+
+
+def warp_stream(device):
+    """Torch's current CUDA stream of ``device`` as a warp stream (one wrapper per stream, reused)."""
+    import torch
+
+    ts = torch.cuda.current_stream(torch.device(device))
+    if ts.cuda_stream not in _STREAMS:
+        _STREAMS[ts.cuda_stream] = wp.stream_from_torch(ts)
+    return _STREAMS[ts.cuda_stream]
+
+
 def torch_stream(device):
     """Context that queues warp launches on torch's current stream of ``device`` (CUDA), so they run after
     the torch ops before them and before those after, with no host sync; on the CPU device, the CPU."""
     import torch
 
-    dev = torch.device(device)
-    if dev.type == "cuda":
-        return wp.ScopedStream(wp.stream_from_torch(dev))
+    if torch.device(device).type == "cuda":
+        return wp.ScopedStream(warp_stream(device))
     return wp.ScopedDevice("cpu")
