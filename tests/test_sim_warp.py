@@ -327,3 +327,20 @@ def test_warp_step_and_depth_make_no_host_transfer(rollout, monkeypatch) -> None
     assert not calls
     assert failed.device == image.device == cam.raw.device == env.device
     b.check_every = 1
+
+
+def test_the_cpu_backend_and_numba_depth_do_not_import_warp() -> None:
+    """The default path (CPU backend, numba depth) loads neither warp nor mujoco_warp."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, torch\n"
+            "from shared.config import build\n"
+            "from shared.sim import EnvConfig, ParkourEnv\n"
+            "env = ParkourEnv(build(EnvConfig, {'num_envs': 2, 'nthread': 1}))\n"
+            "env.step(torch.zeros(2, 29))\n"
+            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('warp', 'mujoco_warp')))\n")
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout
