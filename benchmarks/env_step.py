@@ -91,7 +91,7 @@ def warp_main(args) -> None:
     device = torch.device(args.device or ("cuda" if torch.cuda.is_available() else "cpu"))
     cuda = device.type == "cuda"
     sizes = args.envs or ([1024, 4096] if cuda else [4])
-    steps, repeats = (args.steps, args.repeats) if cuda else (min(args.steps, 3), min(args.repeats, 3))
+    steps, repeats = (args.steps, args.repeats) if cuda else (min(args.steps, 5), min(args.repeats, 3))
     sync = (lambda: (torch.cuda.synchronize(device), wp.synchronize_device(str(device)))) if cuda else None
     out: dict[str, float | str] = {"device": torch.cuda.get_device_name(device) if cuda else "cpu (warp CPU device)"}
     for n in sizes:
@@ -117,6 +117,7 @@ def warp_main(args) -> None:
                 f"ratio_proprio_vs_raw_{n}": round(med["ratio_proprio"], 3),
                 f"ratio_depth_vs_raw_{n}": round(med["ratio_depth"], 3),
                 f"ratio_depth_overhead_{n}": round(med["overhead"], 3), f"repeats_{n}": float(repeats)}
+        out |= {f"buffer_{k}_{n}": float(v) for k, v in envs["depth"].backend.peaks().items()}
         print({k: v for k, v in out.items() if k.endswith(f"_{n}")}, flush=True)
     path = args.out if args.out is not None else ROOT / "artifacts/bench/env_step_warp.json"
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -220,6 +220,12 @@ class WarpBackend(PhysicsBackend):
         used = torch.stack([self._nefc.max(), self._nacon[0], self._ncollision[0]]).long()
         torch.maximum(self._peak, used, out=self._peak)
 
+    def peaks(self) -> dict[str, int]:
+        """The largest buffer use since construction (reads the device), beside the sizes: for tuning them."""
+        nefc, con, pairs = (int(x) for x in self._peak.tolist())
+        return {"nefc_per_env": nefc, "njmax": self.njmax, "contacts_all_envs": con, "broadphase_pairs": pairs,
+                "naconmax": self.nconmax * self.num_envs}
+
     def check_overflow(self) -> None:
         """Raise ``BufferOverflow`` naming the buffer and the size to set if any step since the last check
         dropped contacts or constraints (reads the device)."""

@@ -334,8 +334,9 @@ class ParkourEnv(VecEnv):
         amp_terminal = torch.where(unstable[:, None], self.amp_history.buf[:, -1], amp_terminal)
         dones = terminated | time_out | unstable
         ids = dones.nonzero(as_tuple=False).flatten()
-        log = {"/env/unstable_resets": float(unstable.sum()), "/env/terminated": float(terminated.float().mean()),
-               "/curriculum/mean_level": float(self.level.float().mean()),
+        # 0-d tensors, not floats: no device read per step (rsl-rl's logger averages tensors as they come)
+        log = {"/env/unstable_resets": unstable.sum().float(), "/env/terminated": terminated.float().mean(),
+               "/curriculum/mean_level": self.level.float().mean(),
                "/curriculum/command_level": self.command_level}
         self.last_state = s
         if len(ids):
