@@ -20,7 +20,7 @@ TRAIN_ITERS=${TRAIN_ITERS:-200}
 PY=${PY:-python}
 mkdir -p "$OUT"
 export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"
-export WARP_CACHE_PATH=${WARP_CACHE_PATH:-$OUT/warp-cache}
+export WARP_CACHE_PATH=${WARP_CACHE_PATH:-/tmp/parkourformer-warp-cache}  # not under $OUT: it would travel back
 exec > >(tee -a "$OUT/session.log") 2>&1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv || true
 
