@@ -33,6 +33,9 @@ class DeviceDepth:
         self.near, self.far = float(near), float(far)
         reach = far * float(np.sqrt((np.asarray(rays, np.float64) ** 2).sum(-1)).max())  # as cast_depth
         self._w = int(math.ceil(reach * self._inv / BLOCK)) + 1
+        # the terrain and the rays never change: their warp views are made once
+        self._terrain = [wp.from_torch(self._corners), wp.from_torch(self._low), wp.from_torch(self._top)]
+        self._wp_rays = wp.from_torch(self._rays)
 
     def cast(self, pos: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
         """Depth [N, R] float32 (m) from camera positions [N, 3] and rotations [N, 3, 3] (float64)."""
@@ -43,12 +46,11 @@ class DeviceDepth:
         with warp_runtime.torch_stream(self.device):
             wp_pos = wp.from_torch(pos)
             wp.launch(raycast_warp.reach_top, dim=n,
-                      inputs=[wp.from_torch(self._top), wp_pos, self._origin_x, self._origin_y, self._inv, self._w],
+                      inputs=[self._terrain[2], wp_pos, self._origin_x, self._origin_y, self._inv, self._w],
                       outputs=[wp.from_torch(hi)])
             wp.launch(raycast_warp.cast_depth, dim=(n, r),
-                      inputs=[wp.from_torch(self._corners), wp.from_torch(self._low), wp.from_torch(self._top),
-                              self._ny, self._nx, self._origin_x, self._origin_y, self._inv, wp_pos,
-                              wp.from_torch(rot), wp.from_torch(self._rays), wp.from_torch(hi), self.near, self.far],
+                      inputs=[*self._terrain, self._ny, self._nx, self._origin_x, self._origin_y, self._inv, wp_pos,
+                              wp.from_torch(rot), self._wp_rays, wp.from_torch(hi), self.near, self.far],
                       outputs=[wp.from_torch(out)])
         return out
 
