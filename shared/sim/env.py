@@ -118,7 +118,8 @@ class ParkourEnv(VecEnv):
         self.model = spec.compile()
         """The MjModel every env is a copy of."""
         self.backend = make_backend(cfg.backend, self.model, n, nthread=cfg.nthread, device=dev,
-                                    persistent=cfg.persistent_physics)
+                                    persistent=cfg.persistent_physics, nconmax=cfg.warp_nconmax,
+                                    njmax=cfg.warp_njmax)
         """The physics backend (all envs, one batched call)."""
         m = self.model
         body = lambda name: m.body(name).id  # noqa: E731
@@ -193,8 +194,10 @@ class ParkourEnv(VecEnv):
         self.scan_pattern = scan_pattern(cfg.observations.height_scan.size_x, cfg.observations.height_scan.size_y,
                                          cfg.observations.height_scan.resolution, dev)
         depth_gen = (torch.Generator(device=dev).manual_seed(cfg.seed + 1) if cfg.depth.noise.own_generator else g)
-        self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread) if cfg.depth.enabled
-                             else None)
+        # with the warp backend the depth kernels run on its device too (no pose/image round trip to the host)
+        self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread,
+                                         kernels="warp" if cfg.backend == "warp" else "numba")
+                             if cfg.depth.enabled else None)
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None
@@ -340,8 +343,9 @@ class ParkourEnv(VecEnv):
         amp_terminal = torch.where(unstable[:, None], self.amp_history.buf[:, -1], amp_terminal)
         dones = terminated | time_out | unstable
         ids = dones.nonzero(as_tuple=False).flatten()
-        log = {"/env/unstable_resets": float(unstable.sum()), "/env/terminated": float(terminated.float().mean()),
-               "/curriculum/mean_level": float(self.level.float().mean()),
+        # 0-d tensors, not floats: no device read per step (rsl-rl's logger averages tensors as they come)
+        log = {"/env/unstable_resets": unstable.sum().float(), "/env/terminated": terminated.float().mean(),
+               "/curriculum/mean_level": self.level.float().mean(),
                "/curriculum/command_level": self.command_level}
         self.last_state = s
         if len(ids):
