@@ -8,17 +8,18 @@ from pathlib import Path
 
 import click
 
-from shared.pipeline import runner
+from shared.pipeline import activity, runner
 from shared.pipeline import spec as spec_mod
 from shared.pipeline.status import MISSING, STALE, UP_TO_DATE, StatusChecker
 
-_STATE_STYLE = {UP_TO_DATE: "green", STALE: "yellow", MISSING: "red"}
+RUNNING = "running"
+_STATE_STYLE = {UP_TO_DATE: "green", STALE: "yellow", MISSING: "red", RUNNING: "cyan"}
 
 
-def _load(ctx: click.Context, import_entries: bool = True) -> spec_mod.PipelineSpec:
+def _load(ctx: click.Context) -> spec_mod.PipelineSpec:
     root = ctx.obj["root"]
     path = (Path(root) / "pipeline.yaml") if root else None
-    return spec_mod.load(path, import_entries=import_entries)
+    return spec_mod.load(path)
 
 
 def _fail(exc: Exception) -> None:
@@ -64,7 +65,7 @@ def run_cmd(ctx: click.Context, stages: tuple[str, ...], to: str | None, force: 
 
     console = Console(stderr=True)
     try:
-        spec = _load(ctx)
+        spec = _load(ctx)  # reads pipeline.yaml only: the run imports config classes once something is stale
         overrides = spec_mod.parse_overrides(sets)
         with Progress(TextColumn("{task.description}"), BarColumn(), TextColumn("{task.percentage:>3.0f}%"),
                       TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), console=console,
@@ -103,17 +104,31 @@ def run_cmd(ctx: click.Context, stages: tuple[str, ...], to: str | None, force: 
 def status_cmd(ctx: click.Context, profile: str | None, as_json: bool) -> None:
     """Each stage's state (up-to-date, stale, missing) and the reasons."""
     try:
-        spec = _load(ctx, import_entries=False)
+        spec = _load(ctx)
         if profile is not None and profile not in spec.profiles:
             raise spec_mod.SpecError(f"--profile: unknown profile {profile!r} (profiles: {', '.join(spec.profiles)})")
         states = StatusChecker(spec, profile, {}, runner.cache_for(spec.root)).all()
     except (spec_mod.SpecError, runner.RunError, ValueError) as exc:
         _fail(exc)
         return
+    live = activity.current(spec.root / runner.STATE_DIR)
+    busy = live.get("stage") if live else None
     if as_json:
-        click.echo(json.dumps({"stages": {n: s.to_json() for n, s in states.items()}}, indent=1))
+        out = {}
+        for n, s in states.items():
+            out[n] = s.to_json()
+            if n == busy:  # the lock's view until the run publishes: state "running", the last state kept
+                out[n] = {**out[n], "state": RUNNING, "last_state": s.state, "running": live}
+        run = {"pid": live["pid"], "started_at": live["started_at"], "stage": busy} if live else None
+        click.echo(json.dumps({"stages": out, "run": run}, indent=1))
         return
+    if live:
+        click.echo(f"a `pipeline run` is in progress: PID {live['pid']}, started {live['started_at']}")
     for name, s in states.items():
+        if name == busy:
+            click.echo(click.style(f"{name}: {activity.describe(live)}", fg=_STATE_STYLE[RUNNING]))
+            click.echo(f"    before this run: {s.state}" + (f"; log: {live['log']}" if live.get("log") else ""))
+            continue
         click.echo(click.style(f"{name}: {s.state}", fg=_STATE_STYLE[s.state]))
         for r in s.reasons:
             click.echo(f"    {r}")
@@ -125,17 +140,25 @@ def status_cmd(ctx: click.Context, profile: str | None, as_json: bool) -> None:
 def dag_cmd(ctx: click.Context, mermaid: bool) -> None:
     """The stage graph, in dependency order."""
     try:
-        spec = _load(ctx, import_entries=False)
+        spec = _load(ctx)
     except spec_mod.SpecError as exc:
         _fail(exc)
         return
     if mermaid:
+        # mermaid ids cannot hold '@': train@mlp is node train__mlp labelled "train@mlp", inside a subgraph
+        ident = {n: n.replace("@", "__").replace(".", "_").replace("-", "_") for n in spec.stages}
         click.echo("flowchart TD")
-        for name in spec.stages:
-            click.echo(f"    {name}[{name}]")
+        for name, st in spec.stages.items():
+            if st.instance is None:
+                click.echo(f"    {ident[name]}[{name}]")
+        for matrix, insts in spec.matrices.items():
+            click.echo(f"    subgraph {matrix}_matrix[\"{matrix} (matrix)\"]")
+            for n in insts:
+                click.echo(f"        {ident[n]}[\"{n}\"]")
+            click.echo("    end")
         for name, st in spec.stages.items():
             for up in st.upstream:
-                click.echo(f"    {up} --> {name}")
+                click.echo(f"    {ident[up]} --> {ident[name]}")
         return
     for name, st in spec.stages.items():
         ups = ", ".join(st.upstream) if st.upstream else "(source)"
@@ -149,7 +172,7 @@ def dag_cmd(ctx: click.Context, mermaid: bool) -> None:
 def verify_cmd(ctx: click.Context) -> None:
     """Rehash every artifact against pipeline.lock; exit 1 naming any mismatching file."""
     try:
-        spec = _load(ctx, import_entries=False)
+        spec = _load(ctx)
         problems = runner.verify(spec)
     except (spec_mod.SpecError, ValueError) as exc:
         _fail(exc)

@@ -16,7 +16,6 @@ point leaves the previous outputs or none, never a mix.
 
 from __future__ import annotations
 
-import errno
 import fcntl
 import itertools
 import json
@@ -32,6 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from shared.pipeline import codehash, lock
+from shared.pipeline.activity import Activity, pid_alive
 from shared.pipeline.hashing import LOG_NAME, HashCache
 from shared.pipeline.spec import PipelineSpec, SpecError, params_dict
 from shared.pipeline.status import UP_TO_DATE, StageStatus, StatusChecker, raw_params
@@ -52,14 +52,6 @@ def cache_for(root: Path) -> HashCache:
 
 
 # --------------------------------------------------------------------------- run lock
-
-
-def _pid_alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except OSError as exc:
-        return exc.errno == errno.EPERM
-    return True
 
 
 class RunLock:
@@ -86,7 +78,7 @@ class RunLock:
             os.close(fd)
             raise RunError(f"another `pipeline run` is in progress: PID {holder} holds {self.path}") from None
         old = os.pread(fd, 64, 0).decode(errors="replace").strip()
-        if old.isdigit() and int(old) != os.getpid() and not _pid_alive(int(old)):
+        if old.isdigit() and int(old) != os.getpid() and not pid_alive(int(old)):
             self.took_over_from = int(old)
         os.ftruncate(fd, 0)
         os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
@@ -105,20 +97,18 @@ class RunLock:
 
 
 def select_stages(spec: PipelineSpec, targets: list[str], to: str | None, force: bool) -> tuple[list[str], set[str]]:
-    """(candidate stages in order, stages forced to run)."""
+    """(candidate stages in order, stages forced to run); a matrix name stands for all its instances."""
     if to and targets:
         raise SpecError("give either stage names or --to, not both")
     if to:
-        spec.check_stage_name(to, "--to")
-        cands = spec.upstream_closure([to])
+        cands = spec.upstream_closure(spec.expand([to], "--to"))
         return cands, set(cands) if force else set()
     if targets:
-        for t in targets:
-            spec.check_stage_name(t, "pipeline run")
-        down = spec.downstream(targets)
-        keep = set(spec.upstream_closure(targets)) | set(down)
+        names = spec.expand(targets, "pipeline run")
+        down = spec.downstream(names)
+        keep = set(spec.upstream_closure(names)) | set(down)
         return [n for n in spec.stages if n in keep], set(down) if force else set()
-    cands = list(spec.stages)
+    cands = spec.upstream_closure(spec.default_targets) if spec.default_targets else list(spec.stages)
     return cands, set(cands) if force else set()
 
 
@@ -149,7 +139,8 @@ def _publish(tmp: Path, final: Path, trash_root: Path) -> None:
 
 
 def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: dict[str, Any],
-                  cache: HashCache, on_progress: Callable[[dict], None] | None = None) -> dict[str, Any]:
+                  cache: HashCache, on_progress: Callable[[dict], None] | None = None,
+                  activity: Activity | None = None) -> dict[str, Any]:
     """Run one stage in a worker process and publish its outputs; returns its lock record."""
     root, st = spec.root, spec.stages[name]
     artifacts = root / "artifacts"
@@ -157,7 +148,7 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
     tmp = tmp_root / f"{name}-{os.getpid()}-{next(_counter)}"
     tmp.mkdir(parents=True)
     log_path = tmp / LOG_NAME
-    final = artifacts / name
+    final = root / st.folder
 
     # Record what the stage is about to read, so the lock describes the run that happened.
     code = codehash.code_hashes(root, st.module)
@@ -179,6 +170,8 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
     env = dict(os.environ, PIPELINE_PROGRESS_FD=str(w), PYTHONUNBUFFERED="1",
                PYTHONPATH=os.pathsep.join([str(root), *filter(None, [os.environ.get("PYTHONPATH")])]))
     start = time.monotonic()
+    if activity is not None:
+        activity.stage(name, log_path)
     with open(log_path, "wb") as logf:
         proc = subprocess.Popen([sys.executable, "-m", "shared.pipeline.worker", str(job_path)], cwd=root,
                                 stdout=logf, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
@@ -213,7 +206,7 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
     duration = time.monotonic() - start
     job_path.unlink(missing_ok=True)
 
-    missing = [o for o in st.outs if not (tmp / Path(o).relative_to(Path("artifacts") / name)).exists()]
+    missing = [o for o in st.outs if not (tmp / Path(o).relative_to(st.folder)).exists()]
     if rc != 0 or missing:
         final.mkdir(parents=True, exist_ok=True)
         shutil.move(str(log_path), final / LOG_NAME)
@@ -256,9 +249,16 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
         report: Callable[[str], None] = print,
         on_progress: Callable[[str, dict], None] | None = None,
         on_stage: Callable[[str, int, int], None] | None = None) -> list[str]:
-    """Run the selected stages that need it; returns the names of the stages that ran."""
+    """Run the selected stages that need it; returns the names of the stages that ran.
+
+    What is stale is decided first, from the lock and file hashes alone; only when something will
+    run are the config classes imported and every param validated (a no-op run imports no stage).
+    """
     profile = profile or spec.default_profile
-    resolved = spec.resolve_params(profile, overrides)  # validates everything before any stage runs
+    if profile not in spec.profiles:
+        raise SpecError(f"--profile: unknown profile {profile!r} (profiles: {', '.join(spec.profiles)})")
+    for name in overrides:
+        spec.check_stage_name(name, "-s")
     cands, forced = select_stages(spec, targets, to, force)
     root = spec.root
     cache = cache_for(root)
@@ -266,30 +266,59 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
     with RunLock(root) as rl:
         if rl.took_over_from is not None:
             report(f"taking over the run lock left by dead PID {rl.took_over_from}")
-        clean_leftovers(root)
         checker = StatusChecker(spec, profile, overrides, cache)
-        states: dict[str, StageStatus] = {}
-        for i, name in enumerate(cands):
-            s = checker.check(name, states)
-            if name not in forced and s.state == UP_TO_DATE:
-                states[name] = s
+        if not forced and not _anything_to_run(checker, cands):
+            for name in cands:
                 report(f"{name}: up-to-date")
-                continue
-            why = "forced" if name in forced and s.state == UP_TO_DATE else "; ".join(s.reasons[:3])
-            if dry_run:
-                report(f"{name}: would run ({why})")
+            cache.save()
+            return ran
+        spec.validate()  # every profile's params, before any stage runs
+        resolved = spec.resolve_params(profile, overrides, names=cands)
+        clean_leftovers(root)
+        activity = Activity(root / STATE_DIR)
+        states: dict[str, StageStatus] = {}
+        try:
+            for i, name in enumerate(cands):
+                s = checker.check(name, states)
+                if name not in forced and s.state == UP_TO_DATE:
+                    states[name] = s
+                    report(f"{name}: up-to-date")
+                    continue
+                why = "forced" if name in forced and s.state == UP_TO_DATE else "; ".join(s.reasons[:3])
+                if dry_run:
+                    report(f"{name}: would run ({why})")
+                    states[name] = StageStatus(name, UP_TO_DATE)
+                    continue
+                report(f"{name}: running ({why})")
+                if on_stage:
+                    on_stage(name, i, len(cands))
+
+                def progress(ev: dict, n: str = name) -> None:
+                    activity.progress(ev)
+                    if on_progress:
+                        on_progress(n, ev)
+
+                rec = execute_stage(spec, name, resolved[name], profile, raw_params(spec, name, profile, overrides),
+                                    cache, progress, activity)
+                checker.lock[name] = rec
                 states[name] = StageStatus(name, UP_TO_DATE)
-                continue
-            report(f"{name}: running ({why})")
-            if on_stage:
-                on_stage(name, i, len(cands))
-            rec = execute_stage(spec, name, resolved[name], profile, raw_params(spec, name, profile, overrides),
-                                cache, (lambda ev, n=name: on_progress(n, ev)) if on_progress else None)
-            checker.lock[name] = rec
-            states[name] = StageStatus(name, UP_TO_DATE)
-            report(f"{name}: done in {rec['duration_s']:.1f} s")
-            ran.append(name)
+                report(f"{name}: done in {rec['duration_s']:.1f} s")
+                ran.append(name)
+        finally:
+            activity.close()
     return ran
+
+
+def _anything_to_run(checker: StatusChecker, cands: list[str]) -> bool:
+    """Whether any candidate is stale or missing (stops at the first one)."""
+    states: dict[str, StageStatus] = {}
+    for name in checker.spec.stages:
+        if name not in cands:
+            continue
+        states[name] = checker.check(name, states)
+        if states[name].state != UP_TO_DATE:
+            return True
+    return False
 
 
 def verify(spec: PipelineSpec) -> list[str]:

@@ -3,25 +3,36 @@
 Schema::
 
     default_profile: cpu
+    default_targets: [stage, ...]         # what a plain `pipeline run` builds (with its upstream); default: all
     stages:
       <name>:
         entry: package.module:function    # run(cfg: <ConfigDataclass>, ctx: StageContext)
         params: {key: value, ...}         # overrides of the config dataclass defaults
-        deps: [path, ...]                 # files, or other stages' outs (that makes the DAG edges)
+        matrix:                           # optional: one instance <name>@<key> per entry (DVC's matrix)
+          <key>: {key: value, ...}        #   its params over the stage's; outs under artifacts/<name>/<key>/
+        deps: [path, ...]                 # files, or other stages' outs (that makes the DAG edges);
+                                          #   artifacts/<matrix>/*/<out>: that out of every instance
         outs: [artifacts/<name>/..., ...] # files or folders under artifacts/<name>/
     profiles:
       <profile>:
         <stage>: {key: value, ...}        # dotted keys allowed: {ppo.learning_rate: 3.0e-4}
+        <stage>@<key>: {key: value, ...}  # one matrix instance only
 
-Params resolve as: dataclass defaults <- stage params <- profile <- ``-s stage.key=value``.
+Params resolve as: dataclass defaults <- stage params <- instance params <- profile (stage, then
+instance) <- ``-s stage.key=value`` (``-s stage@key.k=v`` for one instance).
+The config dataclass is found from the entry's annotation without importing the entry module
+(its ``from X import Cls`` is followed), so loading the spec never imports torch.
 Every error is a ``SpecError`` naming ``pipeline.yaml:<line>`` and the key; the CLI exits 2.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import importlib
+import importlib.util
 import inspect
+import re
 import sys
 import typing
 from collections.abc import Callable, Mapping
@@ -32,6 +43,9 @@ from typing import Any
 import yaml
 
 from shared.config import ConfigError, build, deep_merge, to_dict
+
+INSTANCE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+"""A matrix instance name: one path part (it names the folder artifacts/<stage>/<instance>/)."""
 
 PROFILES_REQUIRED = ("smoke", "cpu", "paper")
 """Profiles every pipeline.yaml of this project declares (fixtures may declare fewer)."""
@@ -96,11 +110,27 @@ class Stage:
     """The imported entry function."""
     upstream: list[str] = field(default_factory=list)
     """Stages whose outs this stage depends on."""
+    base: str = ""
+    """The declared stage name (the matrix name for an instance, else ``name``)."""
+    instance: str | None = None
+    """Matrix instance key (``mlp`` of ``train@mlp``), None for a plain stage."""
+    instance_params: dict[str, Any] = field(default_factory=dict)
+    """The instance's own params (over ``params``)."""
 
     @property
     def module(self) -> str:
         """The entry's module name."""
         return self.entry.split(":", 1)[0]
+
+    @property
+    def folder(self) -> str:
+        """Repo-relative folder the stage publishes: artifacts/<name>/ or artifacts/<matrix>/<instance>/."""
+        return f"artifacts/{self.base}/{self.instance}" if self.instance else f"artifacts/{self.name}"
+
+    @property
+    def yaml_path(self) -> tuple[str, ...]:
+        """Key path of the stage's declaration in pipeline.yaml."""
+        return ("stages", self.base)
 
 
 @dataclass
@@ -118,6 +148,10 @@ class PipelineSpec:
     default_profile: str
     """Profile used when --profile is not given."""
     lines: dict[tuple[str, ...], int] = field(default_factory=dict, repr=False)
+    matrices: dict[str, list[str]] = field(default_factory=dict)
+    """Matrix stage name -> its instance stage names (``train`` -> [``train@mlp``, ...])."""
+    default_targets: list[str] = field(default_factory=list)
+    """What a plain ``pipeline run`` builds, with its upstream (empty: every stage)."""
 
     # ----------------------------------------------------------------- graph
 
@@ -148,11 +182,37 @@ class PipelineSpec:
         return None
 
     def check_stage_name(self, name: str, what: str) -> None:
-        """Raise ``SpecError`` unless ``name`` is a declared stage."""
-        if name not in self.stages:
-            raise SpecError(f"{what}: unknown stage {name!r} (stages: {', '.join(self.stages)})")
+        """Raise ``SpecError`` unless ``name`` is a stage, a matrix instance or a matrix."""
+        if name not in self.stages and name not in self.matrices:
+            known = [n for n in self.stages if "@" not in n] + list(self.matrices)
+            raise SpecError(f"{what}: unknown stage {name!r} (stages: {', '.join(known)}; "
+                            f"instances: <matrix>@<key>)")
+
+    def expand(self, names: list[str], what: str) -> list[str]:
+        """Stage names with each matrix name replaced by all its instances (checked)."""
+        out: list[str] = []
+        for n in names:
+            self.check_stage_name(n, what)
+            out += self.matrices.get(n, [n] if n in self.stages else [])
+        return out
+
+    def config_cls(self, name: str) -> type:
+        """The config dataclass of a stage (imported on first use; the entry module is not)."""
+        st = self.stages[name]
+        if st.config_cls is object:
+            where = f"{self.line(*st.yaml_path, 'entry')}: stages.{st.base}.entry"
+            cls = _config_class(st.entry, where, self.root)
+            for other in self.stages.values():
+                if other.entry == st.entry:
+                    other.config_cls = cls
+        return st.config_cls
 
     # ----------------------------------------------------------------- params
+
+    def validate(self) -> None:
+        """Import every config class and resolve every profile's params (raises ``SpecError``)."""
+        for pname in self.profiles:
+            self.resolve_params(pname)
 
     def line(self, *path: str) -> str:
         """``pipeline.yaml:<line>`` of the deepest known prefix of ``path``."""
@@ -162,8 +222,9 @@ class PipelineSpec:
         return self.path.name
 
     def resolve_params(self, profile: str | None = None,
-                       overrides: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
-        """Resolved config dataclass per stage for ``profile`` plus ``-s`` overrides."""
+                       overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                       names: list[str] | None = None) -> dict[str, Any]:
+        """Resolved config dataclass per stage (``names``, default all) for ``profile`` plus ``-s`` overrides."""
         profile = profile or self.default_profile
         if profile not in self.profiles:
             raise SpecError(f"--profile: unknown profile {profile!r} (profiles: {', '.join(self.profiles)})")
@@ -171,26 +232,39 @@ class PipelineSpec:
         for name in overrides:
             self.check_stage_name(name, "-s")
         out = {}
-        for name, st in self.stages.items():
-            layers = [
-                (st.params, f"stages.{name}.params", ("stages", name, "params")),
-                (self.profiles[profile].get(name, {}), f"profiles.{profile}.{name}", ("profiles", profile, name)),
-                (overrides.get(name, {}), f"-s {name}", ()),
-            ]
+        for name in names if names is not None else self.stages:
+            st = self.stages[name]
+            cls = self.config_cls(name)
             merged: dict[str, Any] = {}
-            for layer, where, lpath in layers:
+            for layer, where, lpath in self.param_layers(name, profile, overrides):
                 try:
-                    build(st.config_cls, deep_merge({}, layer), where)
+                    build(cls, deep_merge({}, layer), where)
                 except ConfigError as exc:
                     key = str(exc).split(":", 1)[0].removeprefix(where).strip(".")
                     loc = self.line(*lpath, *key.split(".")) + ": " if lpath else ""
                     raise SpecError(f"{loc}{exc}") from None
                 merged = deep_merge(merged, layer)
             try:
-                out[name] = build(st.config_cls, merged, name)
+                out[name] = build(cls, merged, name)
             except ConfigError as exc:
-                raise SpecError(f"{self.path.name}: stage {name!r}: {exc}") from None
+                raise SpecError(f"{self.line(*st.yaml_path)}: stage {name!r}: {exc}") from None
         return out
+
+    def param_layers(self, name: str, profile: str, overrides: Mapping[str, Mapping[str, Any]]
+                     ) -> list[tuple[dict[str, Any], str, tuple[str, ...]]]:
+        """(params, where, yaml key path) layers of a stage, lowest priority first."""
+        st = self.stages[name]
+        b, prof = st.base, self.profiles.get(profile, {})
+        layers = [(st.params, f"stages.{b}.params", ("stages", b, "params"))]
+        if st.instance is not None:
+            layers.append((st.instance_params, f"stages.{b}.matrix.{st.instance}",
+                           ("stages", b, "matrix", st.instance)))
+            layers.append((prof.get(b, {}), f"profiles.{profile}.{b}", ("profiles", profile, b)))
+        layers.append((prof.get(name, {}), f"profiles.{profile}.{name}", ("profiles", profile, name)))
+        if st.instance is not None:
+            layers.append((dict(overrides.get(b, {})), f"-s {b}", ()))
+        layers.append((dict(overrides.get(name, {})), f"-s {name}", ()))
+        return layers
 
 
 # --------------------------------------------------------------------------- loading
@@ -231,6 +305,75 @@ def _import_entry(entry: str, where: str, root: Path) -> tuple[Callable[..., Any
     return fn, cfg_cls
 
 
+def _module_path(root: Path, module: str) -> Path | None:
+    base = root.joinpath(*module.split("."))
+    for f in (base.with_suffix(".py"), base / "__init__.py"):
+        if f.is_file():
+            return f
+    return None
+
+
+def _config_class(entry: str, where: str, root: Path) -> type:
+    """The entry's config dataclass, read from its source: the module that defines the class is imported,
+    the entry module only when it defines the class itself (a light config module keeps torch out)."""
+    if ":" not in entry:
+        raise SpecError(f"{where}: entry {entry!r} must be 'package.module:function'")
+    mod_name, fn_name = entry.split(":", 1)
+    path = _module_path(root, mod_name)
+    if path is None:
+        return _import_entry(entry, where, root)[1]  # not a repo file (an installed module): import it
+    try:
+        tree = ast.parse(path.read_text(), filename=str(path))
+    except SyntaxError as exc:
+        raise SpecError(f"{where}: entry {entry!r} does not import: SyntaxError: {exc}") from None
+    fn = next((n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == fn_name), None)
+    if fn is None:
+        return _import_entry(entry, where, root)[1]  # defined dynamically, or absent: let the import say
+    args = fn.args.posonlyargs + fn.args.args
+    ann = args[0].annotation if len(args) == 2 else None
+    cls_name = ann.value if isinstance(ann, ast.Constant) and isinstance(ann.value, str) else \
+        ann.id if isinstance(ann, ast.Name) else None
+    source = None
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            if any((a.asname or a.name) == cls_name for a in node.names):
+                source = node.module
+                cls_name = next(a.name for a in node.names if (a.asname or a.name) == cls_name)
+    if cls_name is None or source is None:
+        return _import_entry(entry, where, root)[1]
+    if str(root) not in sys.path:
+        sys.path.insert(0, str(root))
+    try:
+        cls = getattr(importlib.import_module(source), cls_name)
+    except Exception as exc:
+        raise SpecError(f"{where}: entry {entry!r}: its config {source}.{cls_name} does not import: "
+                        f"{type(exc).__name__}: {exc}") from None
+    if not (isinstance(cls, type) and dataclasses.is_dataclass(cls)):
+        raise SpecError(f"{where}: entry {entry!r} must have the signature run(cfg: <ConfigDataclass>, ctx: StageContext)")
+    return cls
+
+
+def _check_entry_source(entry: str, where: str, root: Path) -> None:
+    """The entry's module file exists and defines the function (read, not imported)."""
+    if ":" not in entry:
+        raise SpecError(f"{where}: entry {entry!r} must be 'package.module:function'")
+    mod_name, fn_name = entry.split(":", 1)
+    path = _module_path(root, mod_name)
+    if path is None:
+        if importlib.util.find_spec(mod_name.split(".")[0]) is None:
+            raise SpecError(f"{where}: entry {entry!r} does not import: ModuleNotFoundError: no module {mod_name!r}")
+        return
+    try:
+        tree = ast.parse(path.read_text(), filename=str(path))
+    except SyntaxError as exc:
+        raise SpecError(f"{where}: entry {entry!r} does not import: SyntaxError: {exc}") from None
+    names = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))}
+    names |= {a.asname or a.name for n in tree.body if isinstance(n, (ast.Import, ast.ImportFrom)) for a in n.names}
+    names |= {t.id for n in tree.body if isinstance(n, ast.Assign) for t in n.targets if isinstance(t, ast.Name)}
+    if fn_name not in names:
+        raise SpecError(f"{where}: entry {entry!r}: module {mod_name!r} has no function {fn_name!r}")
+
+
 def _str_list(value: Any, where: str) -> list[str]:
     if value is None:
         return []
@@ -246,8 +389,80 @@ def _norm_rel(p: str, where: str) -> str:
     return str(pp)
 
 
-def load(path: Path | None = None, *, import_entries: bool = True) -> PipelineSpec:
-    """Load and validate pipeline.yaml (found upward from the cwd when ``path`` is None)."""
+def _parse_stage(name: str, raw: Any, at: Callable[..., str], root: Path) -> list[Stage]:
+    """One ``stages:`` entry -> the stage, or one stage per matrix instance."""
+    where = f"{at('stages', name)}: stages.{name}"
+    if not re.fullmatch(r"[A-Za-z0-9_][A-Za-z0-9_.-]*", str(name)):
+        raise SpecError(f"{where}: a stage name is letters, digits, '_', '.', '-' ('@' names matrix instances)")
+    if not isinstance(raw, dict):
+        raise SpecError(f"{where}: expected a mapping")
+    bad = set(raw) - {"entry", "params", "matrix", "deps", "outs"}
+    if bad:
+        k = sorted(bad)[0]
+        raise SpecError(f"{at('stages', name, k)}: stages.{name}.{k}: unknown key (known: entry, params, matrix, "
+                        "deps, outs)")
+    if "entry" not in raw or not isinstance(raw["entry"], str):
+        raise SpecError(f"{where}.entry: missing (expected 'package.module:function')")
+    params = raw.get("params") or {}
+    if not isinstance(params, dict):
+        raise SpecError(f"{at('stages', name, 'params')}: stages.{name}.params: expected a mapping")
+    deps = [_norm_rel(d, f"{at('stages', name, 'deps', str(i))}: stages.{name}.deps[{i}]")
+            for i, d in enumerate(_str_list(raw.get("deps"), f"{where}.deps"))]
+    outs = []
+    for i, o in enumerate(_str_list(raw.get("outs"), f"{where}.outs")):
+        loc = f"{at('stages', name, 'outs', str(i))}: stages.{name}.outs[{i}]"
+        o = _norm_rel(o, loc)
+        parts = PurePosixPath(o).parts
+        if len(parts) < 3 or parts[0] != "artifacts" or parts[1] != name:
+            raise SpecError(f"{loc}: out {o!r} must lie under artifacts/{name}/")
+        outs.append(o)
+    if not outs:
+        raise SpecError(f"{where}.outs: a stage must declare at least one out")
+    if "matrix" not in raw:
+        return [Stage(name=name, entry=raw["entry"], params=params, deps=deps, outs=outs, base=name)]
+    matrix = raw["matrix"]
+    mwhere = f"{at('stages', name, 'matrix')}: stages.{name}.matrix"
+    if not isinstance(matrix, dict) or not matrix:
+        raise SpecError(f"{mwhere}: expected a non-empty mapping of instance name -> params")
+    out = []
+    for key, iparams in matrix.items():
+        iwhere = f"{at('stages', name, 'matrix', key)}: stages.{name}.matrix.{key}"
+        if not INSTANCE_NAME.fullmatch(key) or key in (".", ".."):
+            raise SpecError(f"{iwhere}: instance name {key!r} is not a valid path part "
+                            "(letters, digits, '_', '.', '-'; it names artifacts/{name}/<instance>/)")
+        if iparams is not None and not isinstance(iparams, dict):
+            raise SpecError(f"{iwhere}: expected a mapping of params (or nothing)")
+        iouts = [f"artifacts/{name}/{key}/" + str(PurePosixPath(*PurePosixPath(o).parts[2:])) for o in outs]
+        out.append(Stage(name=f"{name}@{key}", entry=raw["entry"], params=params, deps=list(deps), outs=iouts,
+                         base=name, instance=key, instance_params=dict(iparams or {})))
+    return out
+
+
+def _expand_deps(stages: dict[str, Stage], matrices: dict[str, list[str]], at: Callable[..., str]) -> None:
+    """``artifacts/<matrix>/*/<out>`` -> that out of every instance, in matrix order."""
+    for st in stages.values():
+        deps: list[str] = []
+        for i, d in enumerate(st.deps):
+            parts = PurePosixPath(d).parts
+            if "*" not in d:
+                deps.append(d)
+                continue
+            loc = f"{at('stages', st.base, 'deps', str(i))}: stages.{st.base}.deps[{i}]"
+            if len(parts) < 4 or parts[0] != "artifacts" or parts[2] != "*" or "*" in d.replace("/*/", "/", 1):
+                raise SpecError(f"{loc}: {d!r}: a wildcard dep is artifacts/<matrix>/*/<out>")
+            if parts[1] not in matrices:
+                raise SpecError(f"{loc}: {d!r}: {parts[1]!r} is not a matrix stage")
+            rest = str(PurePosixPath(*parts[3:]))
+            deps += [f"{stages[inst].folder}/{rest}" for inst in matrices[parts[1]]]
+        st.deps = deps
+
+
+def load(path: Path | None = None, *, import_entries: bool = False) -> PipelineSpec:
+    """Load and validate pipeline.yaml (found upward from the cwd when ``path`` is None).
+
+    Entries are checked in their source; ``import_entries`` also imports every config class and
+    validates every profile's params (``pipeline run`` does that only once it has something to run).
+    """
     path = (path or find_root() / "pipeline.yaml").resolve()
     if not path.is_file():
         raise SpecError(f"{path}: no such file")
@@ -262,56 +477,38 @@ def load(path: Path | None = None, *, import_entries: bool = True) -> PipelineSp
 
     if not isinstance(data, dict):
         raise SpecError(f"{path.name}: expected a mapping at the top level")
-    unknown_top = set(data) - {"stages", "profiles", "default_profile"}
+    unknown_top = set(data) - {"stages", "profiles", "default_profile", "default_targets"}
     if unknown_top:
         k = sorted(unknown_top)[0]
-        raise SpecError(f"{at(k)}: unknown top-level key {k!r} (known: default_profile, profiles, stages)")
+        raise SpecError(f"{at(k)}: unknown top-level key {k!r} (known: default_profile, default_targets, profiles, "
+                        "stages)")
     raw_stages = data.get("stages") or {}
     if not isinstance(raw_stages, dict) or not raw_stages:
         raise SpecError(f"{at('stages')}: 'stages' must be a non-empty mapping")
 
     stages: dict[str, Stage] = {}
+    matrices: dict[str, list[str]] = {}
     for name, raw in raw_stages.items():
-        where = f"{at('stages', name)}: stages.{name}"
-        if not isinstance(raw, dict):
-            raise SpecError(f"{where}: expected a mapping")
-        bad = set(raw) - {"entry", "params", "deps", "outs"}
-        if bad:
-            k = sorted(bad)[0]
-            raise SpecError(f"{at('stages', name, k)}: stages.{name}.{k}: unknown key (known: entry, params, deps, outs)")
-        if "entry" not in raw or not isinstance(raw["entry"], str):
-            raise SpecError(f"{where}.entry: missing (expected 'package.module:function')")
-        params = raw.get("params") or {}
-        if not isinstance(params, dict):
-            raise SpecError(f"{at('stages', name, 'params')}: stages.{name}.params: expected a mapping")
-        deps = [_norm_rel(d, f"{at('stages', name, 'deps', str(i))}: stages.{name}.deps[{i}]")
-                for i, d in enumerate(_str_list(raw.get("deps"), f"{where}.deps"))]
-        outs = []
-        for i, o in enumerate(_str_list(raw.get("outs"), f"{where}.outs")):
-            loc = f"{at('stages', name, 'outs', str(i))}: stages.{name}.outs[{i}]"
-            o = _norm_rel(o, loc)
-            parts = PurePosixPath(o).parts
-            if len(parts) < 3 or parts[0] != "artifacts" or parts[1] != name:
-                raise SpecError(f"{loc}: out {o!r} must lie under artifacts/{name}/")
-            outs.append(o)
-        if not outs:
-            raise SpecError(f"{where}.outs: a stage must declare at least one out")
-        stages[name] = Stage(name=name, entry=raw["entry"], params=params, deps=deps, outs=outs)
+        parsed = _parse_stage(name, raw, at, root)
+        _check_entry_source(parsed[0].entry, f"{at('stages', name, 'entry')}: stages.{name}.entry", root)
+        if parsed[0].instance is not None:
+            matrices[name] = [st.name for st in parsed]
+        stages.update((st.name, st) for st in parsed)
+    _expand_deps(stages, matrices, at)
 
-    spec = PipelineSpec(root=root, path=path, stages=stages, profiles={}, default_profile="cpu", lines=lines)
+    spec = PipelineSpec(root=root, path=path, stages=stages, profiles={}, default_profile="cpu", lines=lines,
+                        matrices=matrices)
 
     # deps -> edges; a dep that no stage produces must exist on disk
     for name, st in stages.items():
-        for i, d in enumerate(st.deps):
+        for d in st.deps:
+            loc = f"{at('stages', st.base, 'deps')}: stages.{st.base}.deps"
             prod = spec.producer_of(d)
             if prod == name:
-                raise SpecError(f"{at('stages', name, 'deps', str(i))}: stages.{name}.deps[{i}]: {d!r} is the stage's own out")
+                raise SpecError(f"{loc}: {d!r} is the stage's own out")
             if prod is None:
                 if not (root / d).exists():
-                    raise SpecError(
-                        f"{at('stages', name, 'deps', str(i))}: stages.{name}.deps[{i}]: unknown dep {d!r}: "
-                        "no stage declares it as an out and no such file exists"
-                    )
+                    raise SpecError(f"{loc}: unknown dep {d!r}: no stage declares it as an out and no such file exists")
             elif prod not in st.upstream:
                 st.upstream.append(prod)
 
@@ -329,7 +526,8 @@ def load(path: Path | None = None, *, import_entries: bool = True) -> PipelineSp
                     ready.append(m)
     if len(order) != len(stages):
         cyc = [n for n in stages if n not in order]
-        raise SpecError(f"{at('stages', cyc[0])}: dependency cycle among stages: {' -> '.join(cyc + cyc[:1])}")
+        raise SpecError(f"{at('stages', stages[cyc[0]].base)}: dependency cycle among stages: "
+                        f"{' -> '.join(cyc + cyc[:1])}")
     spec.stages = {n: stages[n] for n in order}
 
     # profiles
@@ -341,7 +539,7 @@ def load(path: Path | None = None, *, import_entries: bool = True) -> PipelineSp
         if not isinstance(pdata, dict):
             raise SpecError(f"{at('profiles', pname)}: profiles.{pname}: expected a mapping of stage -> params")
         for sname, sparams in pdata.items():
-            if sname not in stages:
+            if sname not in stages and sname not in matrices:
                 raise SpecError(f"{at('profiles', pname, sname)}: profiles.{pname}.{sname}: unknown stage {sname!r}")
             if not isinstance(sparams, dict):
                 raise SpecError(f"{at('profiles', pname, sname)}: profiles.{pname}.{sname}: expected a mapping")
@@ -350,13 +548,14 @@ def load(path: Path | None = None, *, import_entries: bool = True) -> PipelineSp
     spec.default_profile = str(data.get("default_profile", "cpu"))
     if spec.default_profile not in spec.profiles:
         raise SpecError(f"{at('default_profile')}: default_profile {spec.default_profile!r} is not a declared profile")
+    targets = data.get("default_targets")
+    if targets is not None:
+        if not isinstance(targets, list) or not all(isinstance(t, str) for t in targets):
+            raise SpecError(f"{at('default_targets')}: default_targets: expected a list of stage names")
+        spec.default_targets = spec.expand(targets, f"{at('default_targets')}: default_targets")
 
     if import_entries:
-        for name, st in spec.stages.items():
-            st.fn, st.config_cls = _import_entry(st.entry, f"{at('stages', name, 'entry')}: stages.{name}.entry", root)
-        # validate every profile's params now, so a bad one fails before anything runs
-        for pname in spec.profiles:
-            spec.resolve_params(pname)
+        spec.validate()
     return spec
 
 

@@ -37,10 +37,10 @@ class StageStatus:
 
 def raw_params(spec: PipelineSpec, name: str, profile: str, overrides: dict[str, dict[str, Any]]) -> dict[str, Any]:
     """The merged, unresolved param layers of a stage (what the user wrote)."""
-    st = spec.stages[name]
-    merged = deep_merge({}, st.params)
-    merged = deep_merge(merged, spec.profiles.get(profile, {}).get(name, {}))
-    return deep_merge(merged, overrides.get(name, {}))
+    merged: dict[str, Any] = {}
+    for layer, _, _ in spec.param_layers(name, profile, overrides):
+        merged = deep_merge(merged, layer)
+    return merged
 
 
 class StatusChecker:
@@ -58,18 +58,13 @@ class StatusChecker:
         """File-hash cache."""
         self.lock = lock.read(spec.root)
         """The lock's stage records, read once."""
-        self._resolved: dict[str, Any] | None = None
+        self._resolved: dict[str, Any] = {}
 
     def resolved(self, name: str) -> dict[str, Any]:
-        """Resolved params of a stage as a plain dict (imports every entry on first use)."""
-        if self._resolved is None:
-            from shared.pipeline.spec import _import_entry
-
-            for n, st in self.spec.stages.items():
-                if st.fn is None:
-                    st.fn, st.config_cls = _import_entry(st.entry, f"stages.{n}.entry", self.spec.root)
-            self._resolved = {k: params_dict(v) for k, v in
-                              self.spec.resolve_params(self.profile, self.overrides).items()}
+        """Resolved params of a stage as a plain dict (imports that stage's config class only)."""
+        if name not in self._resolved:
+            cfg = self.spec.resolve_params(self.profile, self.overrides, names=[name])[name]
+            self._resolved[name] = params_dict(cfg)
         return self._resolved[name]
 
     def check(self, name: str, upstream_states: dict[str, StageStatus]) -> StageStatus:
