@@ -42,6 +42,7 @@ class Activity:
         self.record: dict[str, Any] = {"pid": os.getpid(), "started_at": now_iso(), "stage": None}
         """What is written."""
         self._last = 0.0
+        self._dirty = False
         self._write()
 
     def _write(self) -> None:
@@ -49,6 +50,7 @@ class Activity:
         tmp.write_text(json.dumps(self.record))
         os.replace(tmp, self.path)  # a reader sees the old record or the new one, never half of one
         self._last = time.monotonic()
+        self._dirty = False
 
     def stage(self, name: str, log: Path) -> None:
         """A stage has started."""
@@ -58,7 +60,12 @@ class Activity:
     def progress(self, event: dict[str, Any]) -> None:
         """The stage reported progress (written at most once a second)."""
         self.record["progress"] = {k: event.get(k) for k in ("desc", "completed", "total")}
-        if time.monotonic() - self._last >= _MIN_INTERVAL_S:
+        self._dirty = True
+        self.flush()
+
+    def flush(self) -> None:
+        """Write pending progress once a second has passed since the last write (the engine polls this)."""
+        if self._dirty and time.monotonic() - self._last >= _MIN_INTERVAL_S:
             self._write()
 
     def close(self) -> None:

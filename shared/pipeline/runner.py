@@ -34,7 +34,7 @@ from shared.pipeline import codehash, lock
 from shared.pipeline.activity import Activity, pid_alive
 from shared.pipeline.hashing import LOG_NAME, HashCache
 from shared.pipeline.spec import PipelineSpec, SpecError, params_dict
-from shared.pipeline.status import UP_TO_DATE, StageStatus, StatusChecker, raw_params
+from shared.pipeline.status import MISSING, UP_TO_DATE, StageStatus, StatusChecker, raw_params
 
 STATE_DIR = ".pipeline"
 """Engine state beside pipeline.yaml: the run lock and the hash cache (git-ignored)."""
@@ -194,6 +194,8 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
                         pass
             elif proc.poll() is not None:
                 break
+            elif activity is not None:
+                activity.flush()
         rc = proc.wait()
     except BaseException:  # Ctrl-C: stop the worker, leave the previous outputs untouched
         proc.kill()
@@ -259,6 +261,9 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
         raise SpecError(f"--profile: unknown profile {profile!r} (profiles: {', '.join(spec.profiles)})")
     for name in overrides:
         spec.check_stage_name(name, "-s")
+    if overrides:  # what the user typed is checked even when nothing turns out to be stale
+        spec.resolve_params(profile, overrides, names=[n for n in spec.stages if spec.stages[n].base in overrides
+                                                        or n in overrides])
     cands, forced = select_stages(spec, targets, to, force)
     root = spec.root
     cache = cache_for(root)
@@ -279,6 +284,11 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
         states: dict[str, StageStatus] = {}
         try:
             for i, name in enumerate(cands):
+                blocked = [u for u in spec.stages[name].upstream if u not in cands and checker.check(u, {}).state == MISSING]
+                if blocked:  # a named stage's downstream that also needs stages this run does not build
+                    report(f"{name}: skipped (upstream {', '.join(blocked)} never built; run it with --to {name})")
+                    states[name] = StageStatus(name, MISSING)
+                    continue
                 s = checker.check(name, states)
                 if name not in forced and s.state == UP_TO_DATE:
                     states[name] = s
