@@ -271,6 +271,7 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
     with RunLock(root) as rl:
         if rl.took_over_from is not None:
             report(f"taking over the run lock left by dead PID {rl.took_over_from}")
+        clean_leftovers(root)
         checker = StatusChecker(spec, profile, overrides, cache)
         if not forced and not _anything_to_run(checker, cands):
             for name in cands:
@@ -279,7 +280,6 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
             return ran
         spec.validate()  # every profile's params, before any stage runs
         resolved = spec.resolve_params(profile, overrides, names=cands)
-        clean_leftovers(root)
         activity = Activity(root / STATE_DIR)
         states: dict[str, StageStatus] = {}
         try:
