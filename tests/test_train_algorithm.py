@@ -508,3 +508,24 @@ def test_prediction_loss_in_reference_std_units():
     s[0] = 0.1
     assert torch.isclose(prediction_loss(only.expand(1, 2, 67), torch.zeros(1, 2, 67), torch.ones(1, 2),
                                          torch.ones(1), 1.0, s), torch.tensor(100.0))  # (1 / 0.1)^2 per frame
+
+
+def test_without_future_prediction_d_sees_the_real_states_only(motion_file):
+    # No head: no L_pred, D's input is the 8 real states (8 x features), the reference windows 8 frames.
+    torch.manual_seed(0)
+    cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,
+                     actor_kwargs={"prediction_head": False}, amp_cfg={"window_future": False})
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    full = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg(
+        "shared.models.parkourformer:ParkourFormerActor", motion_file), "cpu")
+    assert not alg.predicts and alg.discriminator.window == 8 and alg.reference.window == 8
+    features = int(alg.discriminator.features.sum())
+    assert alg.discriminator.mlp[0].in_features == 8 * features
+    assert full.discriminator.mlp[0].in_features == 10 * features
+    rollout(alg)
+    style = alg.rollout_style_reward()
+    window = alg.storage.amp_history()[2, 3]
+    torch.testing.assert_close(style[2, 3], alg.discriminator.style_reward(window.unsqueeze(0))[0])
+    losses = alg.update()
+    assert "prediction" not in losses and "prediction_generator" not in losses
+    assert all(np.isfinite(v) for v in losses.values()), losses

@@ -229,3 +229,41 @@ def test_normaliser_floor_bounds_the_gain_on_a_feature_constant_in_training():
     assert std > pobs.NORM_FLOOR["joint_pos"]
     x[..., j] = float(model.obs_normalizer.mean[j]) + std
     assert float(model.normalize_history(x)[0, -1, j]) == pytest.approx(1.0, rel=1e-4)
+
+
+def test_without_future_prediction_has_no_head_and_acts_on_the_query_alone():
+    # "w/o future prediction": no prediction head parameters, no ŝ, the action head on Q^L (2 x 128).
+    torch.manual_seed(0)
+    obs = make_obs()
+    model = ParkourFormerActor(obs, GROUPS, "actor", 29, prediction_head=False)
+    full = ParkourFormerActor(obs, GROUPS, "actor", 29)
+    assert model.prediction_head is None and not model.predicts_future
+    assert not any(name.startswith("prediction_head") for name, _ in model.named_parameters())
+    assert model.action_head[0].in_features == 256
+    head = sum(p.numel() for p in full.prediction_head.parameters())
+    extra_action_in = (256 + 2 * 67 - 256) * full.action_head[0].out_features
+    assert sum(p.numel() for p in full.parameters()) - sum(p.numel() for p in model.parameters()) == \
+        head + extra_action_in
+    assert model(obs, stochastic_output=True).shape == (N, 29) and model.predicted_states is None
+    assert "predicted_states_layout" not in model.onnx_metadata()
+
+
+def test_without_rgbd_depth_does_not_change_the_action(tmp_path):
+    # "w/o RGB-D": no depth encoder, no depth group in the observation set, depth cannot move the action.
+    torch.manual_seed(0)
+    obs = make_obs()
+    blind = ParkourFormerActor(obs, {"actor": ["policy"]}, "actor", 29, rgbd_query=False, conditional_ffn=False)
+    assert blind.depth_encoder is None and blind.depth_group is None and not blind.uses_depth
+    assert not any("depth" in name for name, _ in blind.named_parameters())
+    other = obs.clone()
+    other["depth"] = torch.rand(N, 1, 18, 32)
+    with torch.no_grad():
+        assert torch.equal(blind(obs), blind(other))
+        assert blind.predicted_states.shape == (N, 2, 67)
+    # the narrower variant (depth out of the query only) still reads depth through the FFN context
+    narrow = ParkourFormerActor(obs, GROUPS, "actor", 29, rgbd_query=False)
+    with torch.no_grad():
+        assert not torch.allclose(narrow(obs), narrow(other))
+    path = export_onnx(blind, tmp_path / "blind.onnx", {})
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert [i.name for i in session.get_inputs()] == ["history"]

@@ -9,9 +9,12 @@
     ŝ_{t+1:t+2} = prediction head(Q^L)          [B, 2, 67]
     a_t ~ N(action head([Q^L; ŝ]), σ)           [B, 29]   ([Q^L] only in the "w/o future prediction" ablation)
 
-Ablations of Table 3 are switches: ``rgbd_query=False`` (w/o RGB-D query) and
-``future_to_action=False`` (w/o future prediction); "w/o supervised signal (MSE)" is the
-algorithm's ``prediction_cfg.loss_coef = 0``.
+Ablations of Table 3 are switches (stages/train/README.md maps each to the paper's sentence):
+``prediction_head=False`` (w/o future prediction: no head at all, the action head on Q^L alone),
+``rgbd_query=False`` and ``conditional_ffn=False`` together with no depth group (w/o RGB-D: no depth
+input anywhere), ``rgbd_query=False`` alone (the narrower "depth not in the query" variant: depth still
+conditions the FFN), ``future_to_action=False`` (ŝ kept and trained, not fed to the action);
+"w/o supervised signal (MSE)" is the algorithm's ``prediction_cfg.loss_coef = 0``.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ class ParkourFormerActor(PolicyModel):
         rgbd_query: bool = True,
         conditional_ffn: bool = True,
         future_to_action: bool = True,
+        prediction_head: bool = True,
         detach_prediction_in_action: bool = False,
         predicted_frames: int = 2,
         amp_dim: int = amp_state.AMP_DIM,
@@ -64,7 +68,9 @@ class ParkourFormerActor(PolicyModel):
         Args:
             rgbd_query: fuse the depth token z_t into the query (False: "w/o RGB-D query").
             conditional_ffn: condition the SwiGLU FFN on the terrain context c_t (False: plain SwiGLU).
-            future_to_action: feed ŝ to the action head (False: "w/o future prediction", Q^L only).
+            future_to_action: feed ŝ to the action head (False: Q^L only, ŝ still predicted and trained).
+            prediction_head: build the prediction head (False: "w/o future prediction": no ŝ, no L_pred,
+                the action head on Q^L alone; implies ``future_to_action=False``).
             detach_prediction_in_action: stop the PPO gradient from reaching the prediction head through
                 ŝ in the action head, so ŝ is shaped only by L_pred (and the discriminator, if enabled).
         """
@@ -81,7 +87,9 @@ class ParkourFormerActor(PolicyModel):
         )
         self.rgbd_query = rgbd_query
         self.conditional_ffn = conditional_ffn
-        self.future_to_action = future_to_action
+        self.future_to_action = future_to_action and prediction_head
+        self.predicts_future = prediction_head
+        """Whether ŝ exists (JointPPO trains L_pred and feeds ŝ to the discriminator only then)."""
         self.detach_prediction_in_action = detach_prediction_in_action
         self.num_query_tokens = num_query_tokens
         self.predicted_frames = predicted_frames
@@ -110,19 +118,21 @@ class ParkourFormerActor(PolicyModel):
             for _ in range(num_layers)
         )
         query_width = num_query_tokens * token_dim
-        self.prediction_head = MLP(
-            query_width, (predicted_frames, amp_dim), list(prediction_hidden_dims), activation
+        self.prediction_head = (
+            MLP(query_width, (predicted_frames, amp_dim), list(prediction_hidden_dims), activation)
+            if prediction_head
+            else None
         )
-        """Q^L -> ŝ_{t+1:t+2} [B, 2, 67]."""
-        action_in = query_width + (predicted_frames * amp_dim if future_to_action else 0)
+        """Q^L -> ŝ_{t+1:t+2} [B, 2, 67] (None in the "w/o future prediction" ablation)."""
+        action_in = query_width + (predicted_frames * amp_dim if self.future_to_action else 0)
         self.action_head = MLP(action_in, self.distribution.input_dim, list(action_hidden_dims), activation)
         """[Q^L; ŝ] -> distribution input (action mean)."""
         self.distribution.init_mlp_weights(self.action_head)
 
     def policy_outputs(
         self, history: torch.Tensor, depth: torch.Tensor | None
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """history [B, 8, 96], depth [B, 1, 18, 32] -> (action head output, ŝ [B, 2, 67])."""
+    ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """history [B, 8, 96], depth [B, 1, 18, 32] -> (action head output, ŝ [B, 2, 67] or None without a head)."""
         tokens, memory = self.memory(self.normalize_history(history))  # [B, 8, D] each
         current = tokens[:, -1]  # x_t [B, D]
         context = None
@@ -137,8 +147,8 @@ class ParkourFormerActor(PolicyModel):
         for layer in self.layers:
             query = layer(query, memory, context)
         query_flat = query.flatten(-2)  # [B, 2D]
-        predicted = self.prediction_head(query_flat)  # [B, 2, 67]
-        if self.future_to_action:
+        predicted = self.prediction_head(query_flat) if self.prediction_head is not None else None  # [B, 2, 67]
+        if self.future_to_action and predicted is not None:
             future = predicted.detach() if self.detach_prediction_in_action else predicted
             head_in = torch.cat([query_flat, future.flatten(-2)], dim=-1)
         else:

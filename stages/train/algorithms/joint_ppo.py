@@ -93,6 +93,9 @@ class AmpConfig:
     """motions.parquet column with s_t (fixed-size list of 67)."""
     future_frames: int = 2
     """Frames after the 8 real ones in every window (ŝ_{t+1:t+2})."""
+    window_future: bool = True
+    """Append the future frames to D's windows (ŝ, or the real next states for an actor without a head);
+    False: D sees the 8 real states only, its input 8 x features wide ("w/o future prediction")."""
     hidden_dims: tuple[int, ...] = (1024, 512)
     activation: str = "relu"
     learning_rate: float = 1e-4
@@ -190,7 +193,7 @@ class JointPPO(PPO):
         storage.mask_terminal_frame = self.prediction_cfg.mask_terminal_frame
 
         # Reference motions and the discriminator.
-        window = storage.history_frames + self.amp_cfg.future_frames
+        window = storage.history_frames + (self.amp_cfg.future_frames if self.amp_cfg.window_future else 0)
         if reference_motions is None:
             if self.amp_cfg.motion_file is None:
                 raise ValueError("algorithm.amp_cfg.motion_file: required (path of motions.parquet)")
@@ -260,7 +263,9 @@ class JointPPO(PPO):
         """Style reward [T, N] of the stored rollout's policy windows."""
         st: AmpRolloutStorage = self.storage  # type: ignore[assignment]
         history = st.amp_history()  # [T, N, 8, 67]
-        if self.predicts:
+        if not self.amp_cfg.window_future:
+            future = history[:, :, :0]
+        elif self.predicts:
             if st.predicted_states is None:
                 raise RuntimeError("JointPPO: no predicted states stored for this rollout")
             future = st.predicted_states
@@ -329,7 +334,9 @@ class JointPPO(PPO):
                 pred_loss = None
                 future = batch.real_future
                 window_weights = batch.prediction_mask.prod(dim=-1)  # windows made only of real frames
-            policy_windows = torch.cat([history, future], dim=1)  # [B, 10, 67]
+            if not ac.window_future:  # D on the 8 real states alone
+                future, window_weights = future[:, :0], None
+            policy_windows = torch.cat([history, future], dim=1)  # [B, 10, 67] ([B, 8, 67] without the future)
             real = (~crosses_reset(history)).float()  # windows past a reset teach D nothing about motion
             window_weights = real if window_weights is None else window_weights * real
             reference = self.reference.sample(ac.reference_batch_size or batch_size)
@@ -338,7 +345,7 @@ class JointPPO(PPO):
                     self.num_updates % pc.grad_norm_every == 0:
                 self.grad_norms = self._grad_norms(surrogate_loss, pc.loss_coef * pred_loss)
             generator_loss = None
-            if predicted is not None and ac.grad_to_prediction and ac.loss_coef > 0:
+            if predicted is not None and ac.window_future and ac.grad_to_prediction and ac.loss_coef > 0:
                 generator_loss = self.discriminator.generator_loss(torch.cat([history, predicted], dim=1))
                 loss = loss + ac.loss_coef * generator_loss
 
