@@ -3,6 +3,9 @@
 # profiles override params: smoke (tests, minutes), cpu (default, < 1 h on 2 cores),
 # paper (the paper's scale, for a GPU).
 default_profile: cpu
+# A plain `pipeline run` (`make run`) builds these and their upstream: the ParkourFormer policy, its
+# evaluation and its bundle. `pipeline run --to tables` trains and compares every train instance.
+default_targets: [distill_eval, deploy]
 
 stages:
   motion_retarget:
@@ -28,10 +31,25 @@ stages:
       - artifacts/terrain_gen/preview.png
       - artifacts/terrain_gen/profiles.png
 
+  # One instance per actor of Tables 1-2 and per ablation of Table 3 (stages/train/README.md quotes the
+  # paper for each): train@<key>, outputs in artifacts/train/<key>/. Instance params win over profiles.
   train:
     entry: stages.train.stage:run
     params:
       model: {actor: parkourformer}
+    matrix:
+      parkourformer: {}
+      mlp: {model: {actor: mlp}}
+      moe: {model: {actor: moe}}
+      transformer: {model: {actor: transformer}}
+      no_mse: {prediction: {loss_coef: 0.0}}
+      no_rgbd:
+        model: {actor_kwargs: {rgbd_query: false, conditional_ffn: false}}
+        env: {depth: {enabled: false}}
+      no_rgbd_query: {model: {actor_kwargs: {rgbd_query: false}}}
+      no_future:
+        model: {actor_kwargs: {prediction_head: false}}
+        amp: {window_future: false}
     deps:
       - artifacts/terrain_gen/terrain.npz
       - artifacts/terrain_gen/tiles.parquet
@@ -49,13 +67,13 @@ stages:
   distill_eval:
     entry: stages.distill_eval.stage:run
     params:
-      policies: [{path: artifacts/train/checkpoints}]   # the newest checkpoint; add rows to compare models
+      policies: [{path: artifacts/train/parkourformer/checkpoints}]   # the newest checkpoint; add rows to compare
     deps:
       - artifacts/terrain_gen/terrain.npz
       - artifacts/terrain_gen/tiles.parquet
-      - artifacts/train/checkpoints
-      - artifacts/train/policy.onnx
-      - artifacts/train/train_cfg.json
+      - artifacts/train/parkourformer/checkpoints
+      - artifacts/train/parkourformer/policy.onnx
+      - artifacts/train/parkourformer/train_cfg.json
     outs:
       - artifacts/distill_eval/eval.parquet
       - artifacts/distill_eval/tables.md
@@ -69,18 +87,35 @@ stages:
   deploy:
     entry: stages.deploy.stage:run
     params:
-      policy: artifacts/train/policy.onnx
-      train_cfg: artifacts/train/train_cfg.json
+      policy: artifacts/train/parkourformer/policy.onnx
+      train_cfg: artifacts/train/parkourformer/train_cfg.json
       terrain: artifacts/terrain_gen/terrain.npz
-      tiles: artifacts/train/train_tiles.parquet
+      tiles: artifacts/train/parkourformer/train_tiles.parquet
     deps:
-      - artifacts/train/policy.onnx
-      - artifacts/train/train_cfg.json
+      - artifacts/train/parkourformer/policy.onnx
+      - artifacts/train/parkourformer/train_cfg.json
       - artifacts/terrain_gen/terrain.npz
-      - artifacts/train/train_tiles.parquet
+      - artifacts/train/parkourformer/train_tiles.parquet
     outs:
       - artifacts/deploy/bundle
       - artifacts/deploy/gate
+
+  # Tables 1-3 of the paper and the training-dynamics figure over every train instance, all evaluated
+  # on the same cells, episodes and seeds (stages/distill_eval/README.md).
+  tables:
+    entry: stages.distill_eval.compare:run
+    deps:
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/terrain_gen/tiles.parquet
+      - artifacts/train/*/checkpoints
+      - artifacts/train/*/train_cfg.json
+      - artifacts/train/*/metrics.parquet
+    outs:
+      - artifacts/tables/eval.parquet
+      - artifacts/tables/tables.md
+      - artifacts/tables/tables.csv
+      - artifacts/tables/tables.tex
+      - artifacts/tables/training_dynamics.png
 
 profiles:
   smoke:
@@ -105,7 +140,8 @@ profiles:
       evaluation: {steps: 10, episodes: 1}
     distill_eval:
       # the checkpoint and its ONNX export side by side (the ONNX row as an ablation: Table 3 is written too)
-      policies: [{path: artifacts/train/checkpoints, name: smoke_pt}, {path: artifacts/train/policy.onnx, name: smoke_onnx, ablation: true}]
+      policies: [{path: artifacts/train/parkourformer/checkpoints, name: smoke_pt},
+                 {path: artifacts/train/parkourformer/policy.onnx, name: smoke_onnx, ablation: true}]
       protocol: {episodes: 1, episode_length_s: 1.0, num_envs: 36}
       noise: [clean, train, "gaussian:0.1", "latency:100"]
       record_s: 0.4
@@ -114,6 +150,9 @@ profiles:
     deploy:
       require_sim2sim: false
       gate: {policy_s: 2.0}
+    # every train instance on 9 cells (row 0 of each type), 1 episode of 1 s each
+    tables:
+      protocol: {episodes: 1, rows: [0], episode_length_s: 1.0, num_envs: 9}
   cpu:
     # <= 30 min on 2 cores: 384 envs on rows 0-2 of every type, a smaller discriminator, 2
     # epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a wider KL
@@ -141,6 +180,9 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
+    # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances
+    tables:
+      protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
     motion_retarget:
       procedural: {duration_s: 16.0, stair_count: 8}
       min_kept_s: 120.0
@@ -170,3 +212,5 @@ profiles:
               "frozen:0.1", "frozen:0.3", "frozen:0.5", "blur:1", "blur:2", "blur:3", "pose:1", "pose:2", "pose:3",
               "stereo:0.01", "stereo:0.02", "stereo:0.05"]
       record_episodes: 2
+    tables:
+      protocol: {episodes: 256, num_envs: 4096}

@@ -193,7 +193,7 @@ def main() -> None:
     from stages.train.stage import build_env, select_tiles
 
     spec = load(ROOT / "pipeline.yaml")
-    base = to_dict(spec.resolve_params(args.profile)["train"])
+    base = to_dict(spec.resolve_params(args.profile, names=["train@parkourformer"])["train@parkourformer"])
     cfg = build(TrainConfig, deep_merge(base, parse_sets(args.sets)), "train")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)

@@ -32,10 +32,11 @@ def repo(tmp_path_factory) -> Path:
         ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
     spec = yaml.safe_load((ROOT / "pipeline.yaml").read_text())
     spec["stages"] = {"deploy": spec["stages"]["deploy"]}
+    spec.pop("default_targets", None)  # they name stages this copy leaves out
     spec["profiles"] = {k: {"deploy": v["deploy"]} for k, v in spec["profiles"].items() if "deploy" in v}
     (dst / "pipeline.yaml").write_text(yaml.safe_dump(spec))
-    (dst / "artifacts" / "train").mkdir(parents=True)
-    (dst / "artifacts" / "train" / "train_cfg.json").write_text(json.dumps({"stage": {"env": {"action_clip": 50.0}}}))
+    (dst / "artifacts" / "train" / "parkourformer").mkdir(parents=True)
+    (dst / "artifacts" / "train" / "parkourformer" / "train_cfg.json").write_text(json.dumps({"stage": {"env": {"action_clip": 50.0}}}))
     # a one-row terrain_gen grid of small tiles: its tiles file stands in for train's train_tiles.parquet
     tg = dst / "artifacts" / "terrain_gen"
     p = subprocess.run([sys.executable, "-m", "stages.terrain_gen", "--out", str(tg), "--set", "num_rows=1",
@@ -43,12 +44,12 @@ def repo(tmp_path_factory) -> Path:
                         "--set", "gaps={platform: 1.0}", "--set", "boxes={size: [0.4, 0.8], count: 8}",
                         "--set", "obstacles={count: 25}"], capture_output=True, text=True, timeout=300, cwd=dst)
     assert p.returncode == 0, p.stderr[-2000:]
-    shutil.copy(tg / "tiles.parquet", dst / "artifacts" / "train" / "train_tiles.parquet")
+    shutil.copy(tg / "tiles.parquet", dst / "artifacts" / "train" / "parkourformer" / "train_tiles.parquet")
     return dst
 
 
 def _run(repo: Path, kind: str, *extra: str) -> subprocess.CompletedProcess:
-    export_policy(repo / "artifacts" / "train" / "policy.onnx", kind=kind)
+    export_policy(repo / "artifacts" / "train" / "parkourformer" / "policy.onnx", kind=kind)
     return subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "--to", "deploy",
                            *GATE, *extra], capture_output=True, text=True, timeout=400)
 
@@ -70,8 +71,8 @@ def test_standing_policy_passes_the_gate_and_is_published(repo: Path) -> None:
     assert [t["to"] for t in run["runtime"]["transitions"]] == ["ramp", "stand", "policy", "damping"]
     assert b.action_clip == 50.0  # from train_cfg.json
     prov = b.doc["provenance"]["artifacts"]
-    assert set(prov) == {"artifacts/train/policy.onnx", "artifacts/train/train_cfg.json",
-                         "artifacts/terrain_gen/terrain.npz", "artifacts/train/train_tiles.parquet"}
+    assert set(prov) == {"artifacts/train/parkourformer/policy.onnx", "artifacts/train/parkourformer/train_cfg.json",
+                         "artifacts/terrain_gen/terrain.npz", "artifacts/train/parkourformer/train_tiles.parquet"}
     assert all(len(r["blake3"]) == 64 for r in prov.values())
     assert (repo / "artifacts" / "deploy" / "gate" / "flat_runtime.log").is_file()
     readme = (bundle / "README.md").read_text()

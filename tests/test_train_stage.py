@@ -31,13 +31,13 @@ def repo(tmp_path_factory) -> Path:
     shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
         ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
-                           "--to", "train"], capture_output=True, text=True, timeout=900)
+                           "--to", "train@parkourformer"], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
     return dst
 
 
 def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
-    out = repo / "artifacts/train"
+    out = repo / "artifacts/train/parkourformer"
     ckpts = sorted((out / "checkpoints").glob("model_*.pt"))
     assert [c.name for c in ckpts] == ["model_0.pt", "model_1.pt"]
     saved = torch.load(ckpts[-1], weights_only=True)
@@ -84,14 +84,15 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
 
 def test_resume_continues_from_checkpoint(repo: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
-                           "train", "-s", "train.resume_from=artifacts/train/checkpoints/model_1.pt"],
+                           "train@parkourformer", "-s",
+                           "train@parkourformer.resume_from=artifacts/train/parkourformer/checkpoints/model_1.pt"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-4000:]
-    log = (repo / "artifacts/train/log.txt").read_text()
-    assert "resumed from artifacts/train/checkpoints/model_1.pt at iteration 2" in log
-    metrics = pq.read_table(repo / "artifacts/train/metrics.parquet")
+    log = (repo / "artifacts/train/parkourformer/log.txt").read_text()
+    assert "resumed from artifacts/train/parkourformer/checkpoints/model_1.pt at iteration 2" in log
+    metrics = pq.read_table(repo / "artifacts/train/parkourformer/metrics.parquet")
     assert metrics["iteration"].to_pylist() == [2, 3]
-    assert sorted(p.name for p in (repo / "artifacts/train/checkpoints").glob("model_*.pt")) == \
+    assert sorted(p.name for p in (repo / "artifacts/train/parkourformer/checkpoints").glob("model_*.pt")) == \
         ["model_2.pt", "model_3.pt"]
 
 

@@ -59,7 +59,7 @@ class OnnxPolicy:
 
 
 def find_train_cfg(policy: Path) -> Path:
-    """The train_cfg.json of a checkpoint or ONNX file: next to it or one folder up (artifacts/train/)."""
+    """The train_cfg.json of a checkpoint or ONNX file: next to it or one folder up (artifacts/train/<instance>/)."""
     for folder in (policy.parent, policy.parent.parent):
         if (folder / "train_cfg.json").is_file():
             return folder / "train_cfg.json"

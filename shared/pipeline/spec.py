@@ -18,8 +18,9 @@ Schema::
         <stage>: {key: value, ...}        # dotted keys allowed: {ppo.learning_rate: 3.0e-4}
         <stage>@<key>: {key: value, ...}  # one matrix instance only
 
-Params resolve as: dataclass defaults <- stage params <- instance params <- profile (stage, then
-instance) <- ``-s stage.key=value`` (``-s stage@key.k=v`` for one instance).
+Params resolve as: dataclass defaults <- stage params <- profile <- ``-s stage.key=value``; for a
+matrix instance: stage params <- profile's stage <- instance params <- profile's ``stage@key`` <- ``-s
+stage.k=v`` <- ``-s stage@key.k=v``.
 The config dataclass is found from the entry's annotation without importing the entry module
 (its ``from X import Cls`` is followed), so loading the spec never imports torch.
 Every error is a ``SpecError`` naming ``pipeline.yaml:<line>`` and the key; the CLI exits 2.
@@ -257,9 +258,11 @@ class PipelineSpec:
         b, prof = st.base, self.profiles.get(profile, {})
         layers = [(st.params, f"stages.{b}.params", ("stages", b, "params"))]
         if st.instance is not None:
+            # the instance's own params are what tells it apart (no_mse's loss_coef 0): a profile's
+            # stage-wide settings (iterations, envs) do not undo them; a profile's stage@key layer can
+            layers.append((prof.get(b, {}), f"profiles.{profile}.{b}", ("profiles", profile, b)))
             layers.append((st.instance_params, f"stages.{b}.matrix.{st.instance}",
                            ("stages", b, "matrix", st.instance)))
-            layers.append((prof.get(b, {}), f"profiles.{profile}.{b}", ("profiles", profile, b)))
         layers.append((prof.get(name, {}), f"profiles.{profile}.{name}", ("profiles", profile, name)))
         if st.instance is not None:
             layers.append((dict(overrides.get(b, {})), f"-s {b}", ()))
@@ -360,7 +363,7 @@ def _check_entry_source(entry: str, where: str, root: Path) -> None:
     mod_name, fn_name = entry.split(":", 1)
     path = _module_path(root, mod_name)
     if path is None:
-        if importlib.util.find_spec(mod_name.split(".")[0]) is None:
+        if (root / mod_name.split(".")[0]).is_dir() or importlib.util.find_spec(mod_name.split(".")[0]) is None:
             raise SpecError(f"{where}: entry {entry!r} does not import: ModuleNotFoundError: no module {mod_name!r}")
         return
     try:

@@ -75,13 +75,13 @@ class GateConfig:
 class DeployConfig:
     """The deploy stage."""
 
-    policy: str = "artifacts/train/policy.onnx"
+    policy: str = "artifacts/train/parkourformer/policy.onnx"
     """The ONNX policy (a dep): train's or distill_eval's export."""
-    train_cfg: str | None = "artifacts/train/train_cfg.json"
+    train_cfg: str | None = "artifacts/train/parkourformer/train_cfg.json"
     """The training config the policy came from (env: depth, commands, action clip); None = EnvConfig defaults."""
     terrain: str | None = "artifacts/terrain_gen/terrain.npz"
     """The heightfield (a dep) the gate's terrain tiles are on; None = flat ground only."""
-    tiles: str | None = "artifacts/train/train_tiles.parquet"
+    tiles: str | None = "artifacts/train/parkourformer/train_tiles.parquet"
     """The tiles the policy was trained and evaluated on (a dep; with terrain)."""
     ramp_s: float = 2.0
     """Seconds of the ramp from the measured pose to the default pose."""

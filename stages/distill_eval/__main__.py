@@ -1,6 +1,6 @@
 """``python -m stages.distill_eval --policy PATH --out DIR``: evaluate policies outside the pipeline.
 
-    python -m stages.distill_eval --policy artifacts/train/policy.onnx --out /tmp/eval \\
+    python -m stages.distill_eval --policy artifacts/train/parkourformer/policy.onnx --out /tmp/eval \\
         --episodes 4 --types gaps_crossing up_stairs --rows 0 1 --noise clean train gaussian:0.05
 
 Terrain: artifacts/terrain_gen/ (or ``--terrain DIR``). Outputs are written to a temporary folder

@@ -12,7 +12,7 @@ from shared.evaluation import Protocol, parse_setting
 class PolicySpec:
     """One policy to evaluate: a train checkpoint (.pt), a checkpoint folder (its newest) or an ONNX export."""
 
-    path: str = "artifacts/train/checkpoints"
+    path: str = "artifacts/train/parkourformer/checkpoints"
     """Repo-relative path; the run's train_cfg.json must sit next to it or one folder up."""
     name: str = ""
     """Row name in the tables (empty: the actor name from train_cfg.json)."""
@@ -58,4 +58,48 @@ class DistillEvalConfig:
         require(self.table_noise in self.noise, "table_noise", f"{self.table_noise!r} is not in noise {list(self.noise)}")
         require(self.record_episodes >= 0, "record_episodes", "must be >= 0")
         require(self.record_s > 0, "record_s", "must be > 0")
+        require(self.nthread >= 0, "nthread", "must be >= 0")
+
+
+PAPER_LABELS: dict[str, str] = {
+    "mlp": "1-MLP(w/o MoE)",
+    "moe": "4-MLP(MoE)",
+    "transformer": "Vanilla Transformer",
+    "parkourformer": "Ours(ParkourFormer)",
+    "no_mse": "w/o supervise signal(MSE)",
+    "no_rgbd": "w/o RGB-D Query",
+    "no_rgbd_query": "w/o RGB-D in the query only",
+    "no_future": "w/o future prediction",
+}
+"""Row labels of the paper's tables per train instance (others are labelled by their key)."""
+
+
+@dataclass
+class CompareConfig:
+    """The tables stage: every train instance evaluated on one protocol, Tables 1-3 and the dynamics figure."""
+
+    table1: tuple[str, ...] = ("mlp", "moe", "transformer", "parkourformer")
+    """Train instances of Tables 1 and 2, in row order."""
+    table3: tuple[str, ...] = ("parkourformer", "no_mse", "no_rgbd", "no_rgbd_query", "no_future")
+    """Train instances of Table 3 (the full model first), in row order."""
+    labels: dict[str, str] = field(default_factory=lambda: dict(PAPER_LABELS))
+    """Row label per instance."""
+    protocol: Protocol = field(default_factory=Protocol)
+    """Cells, episodes per cell, episode length, seed: the same for every instance."""
+    noise: str = "train"
+    """Depth-noise setting the tables are measured under (shared/evaluation/noise.py)."""
+    dynamics: tuple[str, ...] = ("reward/track_lin_vel", "metrics/tracking_vel", "Loss/surrogate", "Loss/value")
+    """metrics.parquet columns of the training-dynamics figure, one panel each."""
+    nthread: int = 0
+    """Threads of the physics batch and depth kernels (0 = all cores)."""
+
+    def __post_init__(self) -> None:
+        for key in ("table1", "table3"):
+            rows = getattr(self, key)
+            require(len(rows) >= 1 and len(set(rows)) == len(rows), key, f"must list each instance once, got {list(rows)}")
+        try:
+            parse_setting(self.noise)
+        except ValueError as exc:
+            require(False, "noise", str(exc))
+        require(len(self.dynamics) >= 1, "dynamics", "list at least one metrics column")
         require(self.nthread >= 0, "nthread", "must be >= 0")

@@ -95,3 +95,27 @@ def trajectories(table: pa.Table, field: Heightfield, model: str, noise: str, pa
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def training_dynamics(metrics: dict[str, pa.Table], columns: tuple[str, ...], path: Path) -> None:
+    """One panel per metrics column, one line per train instance over its iterations (the paper's
+    training-dynamics figure); a column an instance did not log is left out of its panel."""
+    fig, axes = plt.subplots(1, len(columns), figsize=(4.2 * len(columns), 3.4), squeeze=False,
+                             constrained_layout=True)
+    for ax, col in zip(axes[0], columns, strict=True):
+        for name, table in metrics.items():
+            if col not in table.column_names:
+                continue
+            pts = [(x, y) for x, y in zip(table["iteration"].to_pylist(), table[col].to_pylist(), strict=True)
+                   if y is not None]
+            if pts:
+                ax.plot(*zip(*pts, strict=True), label=name, lw=1.2, marker="." if len(pts) < 20 else None)
+        ax.set_title(col, fontsize=9)
+        ax.set_xlabel("iteration")
+        ax.grid(alpha=0.3)
+        if ax.lines:
+            ax.legend(fontsize=7)
+        else:
+            ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
+    fig.savefig(path, dpi=100, metadata={"Software": None})  # no timestamp: same data, same bytes
+    plt.close(fig)

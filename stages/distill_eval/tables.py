@@ -112,3 +112,40 @@ def write_csv(path: Path, sections: list[tuple[str, list[dict], list[str]]]) -> 
                     cell = r[c]
                     w.writerow([name, r["model"], c, f"{cell['value']:.6g}", f"{cell['low']:.6g}",
                                 f"{cell['high']:.6g}", cell["n"]])
+
+
+TERRAIN_HEADERS: dict[str, str] = {
+    "boxes": "Boxes", "walk_over_obstacles": "Walk Over Obstacles", "climb_slope": "Climb Slope",
+    "rough_ground": "Rough ground", "up_stairs": "Up Stairs", "climb_down": "Climb Down",
+    "down_stairs": "Down stairs", "climb_up": "Climb Up", "gaps_crossing": "Gaps Crossing", "mean": "Mean",
+}
+"""The paper's column headers of Tables 1 and 3, per terrain type key."""
+
+
+def _tex(text: str) -> str:
+    return text.replace("\\", "\\textbackslash{}").replace("&", "\\&").replace("%", "\\%").replace("_", "\\_")
+
+
+def latex(records: list[dict], columns: list[str], headers: list[str], first: str = "Model/Terrain",
+          digits: int = 1, percent: bool = True, bold_best: bool = True) -> str:
+    """A LaTeX ``tabular`` in the paper's layout (booktabs rules): 'value% [low, high] (n)' per cell,
+    the best value of each column in bold."""
+    best = {c: max((r[c]["value"] for r in records if not math.isnan(r[c]["value"])), default=math.nan)
+            for c in columns}
+    unit = "\\%" if percent else ""
+    lines = ["\\begin{tabular}{l" + "c" * len(columns) + "}", "\\toprule",
+             " & ".join([first, *(_tex(h) for h in headers)]) + " \\\\", "\\midrule"]
+    for r in records:
+        cells = []
+        for c in columns:
+            cell = r[c]
+            if cell["n"] == 0 or math.isnan(cell["value"]):
+                cells.append("n/a")
+                continue
+            v = f"{cell['value']:.{digits}f}{unit}"
+            if bold_best and len(records) > 1 and cell["value"] == best[c]:
+                v = f"\\textbf{{{v}}}"
+            cells.append(f"{v} {{\\scriptsize[{cell['low']:.{digits}f}, {cell['high']:.{digits}f}] ({cell['n']})}}")
+        lines.append(" & ".join([_tex(r["model"]), *cells]) + " \\\\")
+    lines += ["\\bottomrule", "\\end{tabular}"]
+    return "\n".join(lines)

@@ -22,19 +22,23 @@ from stages.train.stage import run
 @click.option("--profile", "-p", default=None, help="pipeline.yaml profile (default: its default_profile).")
 @click.option("-s", "--set", "sets", multiple=True, metavar="KEY=VALUE", help="Override a train param.")
 @click.option("--out", required=True, type=click.Path(file_okay=False), help="Output folder (rank 0 writes it).")
-def main(profile: str | None, sets: tuple[str, ...], out: str) -> None:
-    """Train with the params pipeline.yaml resolves for the train stage."""
+@click.option("--instance", default="parkourformer", show_default=True,
+              help="Instance of the train matrix in pipeline.yaml (mlp, no_mse, ...).")
+def main(profile: str | None, sets: tuple[str, ...], out: str, instance: str) -> None:
+    """Train with the params pipeline.yaml resolves for one train instance."""
+    name = f"train@{instance}"
     try:
         spec = spec_mod.load()
-        overrides = spec_mod.parse_overrides([f"train.{s}" for s in sets])
-        cfg = spec.resolve_params(profile, overrides)["train"]
+        spec.check_stage_name(name, "--instance")
+        overrides = spec_mod.parse_overrides([f"{name}.{s}" for s in sets])
+        cfg = spec.resolve_params(profile, overrides, names=[name])[name]
     except spec_mod.SpecError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
-    st = spec.stages["train"]
+    st = spec.stages[name]
     missing = [d for d in st.deps if not (spec.root / d).exists()]
     if missing:
-        click.echo(f"error: missing inputs {missing}; run `pipeline run --to train` upstream first", err=True)
+        click.echo(f"error: missing inputs {missing}; run `pipeline run --to terrain_gen` and `--to motion_retarget` first", err=True)
         sys.exit(2)
     ctx = StageContext.standalone("train", Path(out), {d: spec.root / d for d in st.deps})
     ctx.repo_root = spec.root

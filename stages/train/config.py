@@ -113,7 +113,7 @@ class TrainConfig:
     torch_threads: int = 2
     """Torch intra-op threads of the learner."""
     resume_from: str | None = None
-    """A checkpoint under artifacts/ (e.g. artifacts/train/checkpoints/model_300.pt) to continue from."""
+    """A checkpoint under artifacts/ (e.g. artifacts/train/parkourformer/checkpoints/model_300.pt) to continue from."""
     terrain_types: tuple[str, ...] = ()
     """Tile types to train on (empty: all of tiles.parquet)."""
     max_row: int | None = None

@@ -2,7 +2,7 @@
 
 Reads terrain_gen's heightfield and tiles and motion_retarget's motions, runs
 rsl-rl's on-policy loop over the batched MuJoCo env, and writes
-``artifacts/train/``:
+``artifacts/train/<instance>/`` (one folder per instance of the train matrix in pipeline.yaml):
 
 - ``checkpoints/model_<it>.pt``: actor, critic, optimisers, discriminator (tensors only);
 - ``metrics.parquet``: one row per iteration with every loss, reward term,
