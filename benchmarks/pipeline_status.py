@@ -5,7 +5,9 @@ folder out, runs it through the engine (so the lock records every file), then
 times the `pipeline status` command end to end (a fresh process, as a user
 types it):
 - cold: the hash cache deleted, so all 2 GB are rehashed;
-- warm: the cache present, so each file costs one stat.
+- warm: the cache present, so each file costs one stat;
+- noop run: `pipeline run` with everything up to date, which decides staleness exactly as status does
+  and imports no stage code (target: <= 1.5x the warm status).
 Writes artifacts/bench/pipeline_status.json.
 """
 
@@ -63,6 +65,16 @@ def status_time(repo: Path) -> float:
     return dt
 
 
+def noop_run_time(repo: Path) -> float:
+    """One `pipeline run` with nothing stale, end to end."""
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run"],
+                          capture_output=True, text=True, check=True)
+    dt = time.perf_counter() - t0
+    assert "ran 0 stage(s)" in proc.stderr, proc.stderr
+    return dt
+
+
 def main() -> dict:
     tmp = Path(tempfile.mkdtemp(prefix="pipeline-status-bench-"))
     try:
@@ -81,7 +93,10 @@ def main() -> dict:
         for _ in range(2):
             cache.unlink()
             cold.append(status_time(repo))
-        warm = [status_time(repo) for _ in range(5)]
+        warm, noop = [], []
+        for _ in range(5):  # interleaved, so both see the same machine load
+            warm.append(status_time(repo))
+            noop.append(noop_run_time(repo))
         # floor: a process that only starts Python and imports the CLI
         t0 = time.perf_counter()
         subprocess.run([sys.executable, "-c", "import shared.pipeline.cli"], check=True)
@@ -93,9 +108,12 @@ def main() -> dict:
             "cold_status_s": round(min(cold), 3),
             "warm_status_s": round(min(warm), 3),
             "warm_status_median_s": round(sorted(warm)[len(warm) // 2], 3),
+            "noop_run_s": round(min(noop), 3),
+            "noop_run_median_s": round(sorted(noop)[len(noop) // 2], 3),
             "cli_startup_s": round(startup, 3),
             "cold_hash_gb_per_s": round(total / 1e9 / min(cold), 3),
             "ratio_warm_vs_cold": round(min(warm) / min(cold), 4),
+            "ratio_noop_run_vs_status": round(min(noop) / min(warm), 3),
         }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -104,6 +122,7 @@ def main() -> dict:
     out.write_text(json.dumps(result, indent=1) + "\n")
     print(json.dumps(result, indent=1))
     assert result["warm_status_s"] <= 1.0, "warm status exceeds the 1 s target"
+    assert result["ratio_noop_run_vs_status"] <= 1.5, "a no-op run costs more than 1.5x the warm status"
     return result
 
 

@@ -143,7 +143,8 @@ def latex(records: list[dict], columns: list[str], headers: list[str], first: st
                 cells.append("n/a")
                 continue
             v = f"{cell['value']:.{digits}f}{unit}"
-            if bold_best and len(records) > 1 and cell["value"] == best[c]:
+            ties_all = all(r[c]["value"] == best[c] for r in records)  # nothing to single out
+            if bold_best and not ties_all and cell["value"] == best[c]:
                 v = f"\\textbf{{{v}}}"
             cells.append(f"{v} {{\\scriptsize[{cell['low']:.{digits}f}, {cell['high']:.{digits}f}] ({cell['n']})}}")
         lines.append(" & ".join([_tex(r["model"]), *cells]) + " \\\\")
