@@ -14,7 +14,7 @@ from typing import Any, Literal
 from shared.config import require, to_dict
 from shared.g1 import CONTROL_DT
 from shared.sim.config import EnvConfig
-from stages.train.algorithms.joint_ppo import AmpConfig, PredictionConfig
+from stages.train.objectives import AmpConfig, PredictionConfig
 
 ACTORS: dict[str, str] = {
     "parkourformer": "shared.models.parkourformer:ParkourFormerActor",
