@@ -106,9 +106,7 @@ class Stage:
     outs: list[str]
     """Repo-relative output paths, each under artifacts/<name>/."""
     config_cls: type = object
-    """The config dataclass read from the entry's first parameter annotation."""
-    fn: Callable[..., Any] | None = None
-    """The imported entry function."""
+    """The config dataclass of the entry's first parameter (``object`` until ``config_cls`` imports it)."""
     upstream: list[str] = field(default_factory=list)
     """Stages whose outs this stage depends on."""
     base: str = ""
