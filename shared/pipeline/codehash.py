@@ -9,13 +9,46 @@ the stage stale; changing an unrelated shared module does not.
 from __future__ import annotations
 
 import ast
+import functools
+import json
+import os
 from pathlib import Path
 
 import blake3
 
+_CACHE_FILE = ".pipeline/imports.json"
+# Per repo: file -> [size, mtime_ns, imported repo modules]. Parsing every stage's files is what a
+# no-op status spends most of its time on (8 train instances share one package), so the import
+# graph is kept across runs, keyed like the hash cache on the file's size and mtime.
+_caches: dict[Path, dict[str, list]] = {}
+_dirty: set[Path] = set()
+
+
+def _cache(root: Path) -> dict[str, list]:
+    if root not in _caches:
+        try:
+            _caches[root] = json.loads((root / _CACHE_FILE).read_text())
+        except (OSError, ValueError):
+            _caches[root] = {}
+    return _caches[root]
+
+
+def save(root: Path) -> None:
+    """Write the import-graph cache of ``root`` if it changed (atomically)."""
+    root = root.resolve()
+    if root not in _dirty:
+        return
+    path = root / _CACHE_FILE
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(_caches[root]))
+    os.replace(tmp, path)
+    _dirty.discard(root)
+
 _PACKAGE_SUFFIXES = (".py", ".yaml", ".yml", ".json", ".txt")
 
 
+@functools.cache
 def _module_file(root: Path, module: str) -> Path | None:
     base = root.joinpath(*module.split("."))
     if (base / "__init__.py").is_file():
@@ -34,6 +67,20 @@ def _module_name(root: Path, path: Path) -> str:
 
 
 def _imports(root: Path, path: Path) -> set[str]:
+    """Repo-local module names imported by ``path``, cached on its size and mtime."""
+    st = path.stat()
+    key = path.relative_to(root).as_posix()
+    cache = _cache(root)
+    hit = cache.get(key)
+    if hit is not None and hit[0] == st.st_size and hit[1] == st.st_mtime_ns:
+        return set(hit[2])
+    found = _parse_imports(root, path)
+    cache[key] = [st.st_size, st.st_mtime_ns, sorted(found)]
+    _dirty.add(root)
+    return found
+
+
+def _parse_imports(root: Path, path: Path) -> set[str]:
     """Repo-local module names imported by ``path`` (absolute and relative imports)."""
     try:
         tree = ast.parse(path.read_text(), filename=str(path))
@@ -65,7 +112,13 @@ def _imports(root: Path, path: Path) -> set[str]:
 
 def code_files(root: Path, entry_module: str) -> list[Path]:
     """Sorted repo-relative files making up a stage's code."""
-    root = root.resolve()
+    return list(_code_files(root.resolve(), entry_module))
+
+
+@functools.lru_cache(maxsize=64)
+def _code_files(root: Path, entry_module: str) -> tuple[Path, ...]:
+    """code_files, once per process (the 8 train instances share one package; code does not change
+    while the engine runs)."""
     pkg_name = entry_module.rpartition(".")[0] or entry_module
     pkg_file = _module_file(root, pkg_name)
     files: set[Path] = set()
@@ -89,7 +142,7 @@ def code_files(root: Path, entry_module: str) -> list[Path]:
                 seen.add(mf)
                 files.add(mf)
                 todo.append(mf)
-    return sorted(p.relative_to(root) for p in files)
+    return tuple(sorted(p.relative_to(root) for p in files))
 
 
 def code_hashes(root: Path, entry_module: str) -> dict[str, str]:

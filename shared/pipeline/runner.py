@@ -237,6 +237,7 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
     }
     lock.write_stage(root, name, record)
     cache.save()
+    codehash.save(root)
     return record
 
 
@@ -277,6 +278,7 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
             for name in cands:
                 report(f"{name}: up-to-date")
             cache.save()
+            codehash.save(root)
             return ran
         spec.validate()  # every profile's params, before any stage runs
         resolved = spec.resolve_params(profile, overrides, names=cands)

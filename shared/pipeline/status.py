@@ -137,4 +137,5 @@ class StatusChecker:
         for name in self.spec.stages:
             out[name] = self.check(name, out)
         self.cache.save()
+        codehash.save(self.spec.root)
         return out
