@@ -87,3 +87,17 @@ def test_smoke_tables_end_to_end_then_noop_then_one_instance(tmp_path: Path) -> 
     status = json.loads(pipeline(dst, "status", "-p", "smoke", "--json").stdout)["stages"]
     assert status["train@mlp"]["reasons"] == ["param train@mlp.seed: 0 -> 1"]
     assert ran(pipeline(dst, "run", "-p", "smoke", "--to", "tables")) == ["train@mlp", "tables"]
+
+
+def test_every_param_of_the_real_pipeline_validates_without_torch() -> None:
+    # config classes are found from each entry's source; none of them pulls torch, MuJoCo or numba
+    code = ("import sys\nfrom pathlib import Path\nfrom shared.pipeline import spec\n"
+            f"s = spec.load(Path({str(ROOT / 'pipeline.yaml')!r}), import_entries=True)\n"
+            "print(sorted(m for m in ('torch', 'mujoco', 'numba', 'rsl_rl') if m in sys.modules))\n"
+            "print(sorted({st.config_cls.__name__ for st in s.stages.values()}))")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    heavy, classes = proc.stdout.splitlines()
+    assert heavy == "[]"
+    assert classes == str(sorted(["CompareConfig", "DeployConfig", "DistillEvalConfig", "RetargetConfig",
+                                  "TerrainGenConfig", "TrainConfig"]))

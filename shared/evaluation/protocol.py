@@ -22,7 +22,8 @@ from typing import Any
 import torch
 from tensordict import TensorDict
 
-from shared.config import build, require, to_dict
+from shared.config import build, to_dict
+from shared.evaluation.protocol_config import Protocol
 from shared.g1 import ACTUATORS, SOFT_JOINT_LOWER, SOFT_JOINT_UPPER
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim import terminations as term
@@ -44,28 +45,6 @@ PATH_EVERY = 5
 """Base xy is kept every this many control steps (10 Hz) for the trajectory plots."""
 
 
-@dataclass
-class Protocol:
-    """Which cells, how many episodes, how long, which seed."""
-
-    episodes: int = 8
-    """Episodes per (type, row) cell."""
-    types: tuple[str, ...] = ()
-    """Terrain types to evaluate (empty: every type of the tile table)."""
-    rows: tuple[int, ...] = ()
-    """Difficulty rows to evaluate (empty: every row)."""
-    episode_length_s: float = 20.0
-    """Timeout (s) of an evaluation episode."""
-    num_envs: int = 64
-    """Envs stepped together (episodes of a wave)."""
-    seed: int = 0
-    """Seed of wave 0 (wave w uses seed + w)."""
-
-    def __post_init__(self) -> None:
-        require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
-        require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
-        require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
-        require(all(r >= 0 for r in self.rows), "rows", f"must be >= 0, got {list(self.rows)}")
 
 
 @dataclass

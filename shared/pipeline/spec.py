@@ -335,11 +335,15 @@ def _config_class(entry: str, where: str, root: Path) -> type:
     cls_name = ann.value if isinstance(ann, ast.Constant) and isinstance(ann.value, str) else \
         ann.id if isinstance(ann, ast.Name) else None
     source = None
+    package = mod_name if path.name == "__init__.py" else mod_name.rpartition(".")[0]
     for node in tree.body:
-        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            if any((a.asname or a.name) == cls_name for a in node.names):
+        if isinstance(node, ast.ImportFrom) and any((a.asname or a.name) == cls_name for a in node.names):
+            if node.level:  # from .config import X, relative to the entry's package
+                base = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+                source = ".".join([*base, *([node.module] if node.module else [])])
+            elif node.module:
                 source = node.module
-                cls_name = next(a.name for a in node.names if (a.asname or a.name) == cls_name)
+            cls_name = next(a.name for a in node.names if (a.asname or a.name) == cls_name)
     if cls_name is None or source is None:
         return _import_entry(entry, where, root)[1]
     if str(root) not in sys.path:
