@@ -57,6 +57,11 @@ class Activity:
         self.record.update(stage=name, stage_started_at=now_iso(), log=str(log), progress=None)
         self._write()
 
+    def stage_done(self) -> None:
+        """The stage has ended (published or failed): nothing runs until the next ``stage``."""
+        self.record.update(stage=None, stage_started_at=None, log=None, progress=None)
+        self._write()
+
     def progress(self, event: dict[str, Any]) -> None:
         """The stage reported progress (written at most once a second)."""
         self.record["progress"] = {k: event.get(k) for k in ("desc", "completed", "total")}

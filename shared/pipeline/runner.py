@@ -310,8 +310,11 @@ def run(spec: PipelineSpec, targets: list[str], to: str | None, force: bool, pro
                     if on_progress:
                         on_progress(n, ev)
 
-                rec = execute_stage(spec, name, resolved[name], profile, raw_params(spec, name, profile, overrides),
-                                    cache, progress, activity)
+                try:
+                    rec = execute_stage(spec, name, resolved[name], profile,
+                                        raw_params(spec, name, profile, overrides), cache, progress, activity)
+                finally:
+                    activity.stage_done()
                 checker.lock[name] = rec
                 states[name] = StageStatus(name, UP_TO_DATE)
                 report(f"{name}: done in {rec['duration_s']:.1f} s")
