@@ -140,25 +140,18 @@ def test_bad_instance_on_cli_exits_2(repo: Path) -> None:
 
 def test_noop_run_imports_no_stage_code(repo: Path) -> None:
     pipeline(repo, "run", "--to", "report")
-    # a stage module that fails on import: a no-op run and status must not need it
-    beta = repo / "fx/beta/stage.py"
     lock = json.loads((repo / "pipeline.lock").read_text())
-    marker = repo / "imported.txt"
-    (repo / "fxlib/arith.py").write_text((repo / "fxlib/arith.py").read_text())  # same bytes: still up to date
-    code = beta.read_text()
-    probe = f"\nimport pathlib\npathlib.Path({str(marker)!r}).write_text('x')\n"
-    beta.write_text(code + probe)
-    # the code hash changed, so beta is stale and its config is imported; restore and relock by hand
-    beta.write_text(code)
-    assert ran(pipeline(repo, "run", "--to", "report")) == []
-    sys_mods = subprocess.run(
+    # same bytes, new mtime: the code is re-read (and hashed equal), not re-imported
+    arith = repo / "fxlib/arith.py"
+    arith.write_text(arith.read_text())
+    probe = subprocess.run(
         [sys.executable, "-c", "import sys; from shared.pipeline import cli; sys.argv=['pipeline','-C',"
          f"{str(repo)!r},'run','--to','report'];\ntry:\n    cli.main()\nexcept SystemExit:\n    pass\n"
          "print('MODS', sorted(m for m in sys.modules if m.startswith(('fx', 'torch', 'numpy'))))"],
         capture_output=True, text=True, cwd=repo)
-    assert "MODS []" in sys_mods.stdout, sys_mods.stdout + sys_mods.stderr
+    assert "ran 0 stage(s)" in probe.stderr, probe.stderr
+    assert "MODS []" in probe.stdout, probe.stdout + probe.stderr
     assert json.loads((repo / "pipeline.lock").read_text()) == lock
-    assert not marker.exists()
 
 
 def _wait(cond, proc: subprocess.Popen, what: str) -> None:
