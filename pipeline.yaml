@@ -154,14 +154,15 @@ profiles:
     tables:
       protocol: {episodes: 1, rows: [0], episode_length_s: 1.0, num_envs: 9}
   cpu:
-    # ~34 min on a quiet 2-core machine (320 iterations x 6.3 s, benchmarks/train_iteration.py; make run
-    # stays <= 45 min with retargeting, terrain, evaluation and the gate): 384 envs on rows 0-2 of every
-    # type, a smaller discriminator, 2 epochs, a smaller entropy bonus, no observation noise, pushes or
-    # joint offsets, a wider KL trust region and smaller prediction/generator weights than the paper
-    # scale (see the train README for why).
+    # ~30 min on a quiet 2-core machine (280 iterations x 6.3 s, benchmarks/train_iteration.py); make
+    # run measured 46.7 min with 320 iterations (train 35.8, distill_eval 6.1, deploy gate 4.7), so 280
+    # keeps it <= 45 min with retargeting and terrain. 384 envs on rows 0-2 of every type, a smaller
+    # discriminator, 2 epochs, a smaller entropy bonus, no observation noise, pushes or joint offsets, a
+    # wider KL trust region and smaller prediction/generator weights than the paper scale (see the train
+    # README for why).
     train:
-      iterations: 320
-      save_interval: 80
+      iterations: 280
+      save_interval: 70
       max_row: 2
       env:
         num_envs: 384
