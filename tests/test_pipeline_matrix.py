@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -13,32 +12,14 @@ import time
 from pathlib import Path
 
 import pytest
+from pipeline_cli import copy_fixture, pipeline, ran
 
-FIXTURE = Path(__file__).parent / "fixtures" / "pipeline"
 SUMS = "sums\nhalf 6.5\nthree 6.0\n"
 
 
 @pytest.fixture
 def repo(tmp_path: Path) -> Path:
-    dst = tmp_path / "repo"
-    shutil.copytree(FIXTURE, dst, ignore=shutil.ignore_patterns("__pycache__", "artifacts", ".pipeline", "pipeline.lock"))
-    (dst / "pipeline.yaml").write_text((FIXTURE / "matrix.yaml").read_text())
-    return dst
-
-
-def pipeline(repo: Path, *args: str, check: int | None = 0) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), *args],
-                          capture_output=True, text=True, cwd=repo, timeout=120)
-    if check is not None:
-        assert proc.returncode == check, f"exit {proc.returncode}\nstdout:\n{proc.stdout}\nstderr:\n{proc.stderr}"
-    return proc
-
-
-def ran(proc: subprocess.CompletedProcess) -> list[str]:
-    for line in (proc.stdout + proc.stderr).splitlines():
-        if line.startswith("ran "):
-            return line.split(":", 1)[1].strip().split(", ") if ":" in line else []
-    raise AssertionError(f"no summary line in\n{proc.stderr}")
+    return copy_fixture(tmp_path, "matrix.yaml")
 
 
 def status(repo: Path, *args: str) -> dict:

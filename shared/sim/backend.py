@@ -63,11 +63,11 @@ class PhysicsBackend(ABC):
 
     def set_actuator_delay(self, ids: torch.Tensor, steps: torch.Tensor) -> None:
         """Delay the ctrl of envs ``ids`` by ``steps`` [len(ids)] physics steps inside the engine."""
-        raise NotImplementedError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
+        raise RuntimeError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
 
     def hold_ctrl_history(self, ids: torch.Tensor) -> None:
         """Fill the ctrl history of envs ``ids`` with their current ctrl (after a reset: no stale targets)."""
-        raise NotImplementedError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
+        raise RuntimeError(f"{type(self).__name__} has no engine-side actuator delay; use a ctrl schedule")
 
     @abstractmethod
     def reset(self, ids: torch.Tensor) -> None:
