@@ -6,8 +6,8 @@ import math
 
 import pytest
 import torch
-import yaml
 from scripted_policies import ScriptedWalker, ZeroPolicy
+from smoke_terrain import bake_smoke_terrain
 
 from shared.config import build
 from shared.evaluation import Protocol, make_eval_env, parse_setting, rollout
@@ -26,20 +26,7 @@ QUIET = {"randomization": {k: False for k in ("friction", "base_mass", "base_com
 @pytest.fixture(scope="module")
 def smoke_terrain(tmp_path_factory) -> dict:
     """terrain_gen's smoke terrain (2 rows: gaps 0.1 m and 0.7 m wide), heightfield and tiles only."""
-    from pathlib import Path
-
-    from stages.terrain_gen.bake import bake
-    from stages.terrain_gen.config import TerrainGenConfig
-    from stages.terrain_gen.tile_table import write_tiles
-
-    root = Path(__file__).resolve().parents[1]
-    params = yaml.safe_load((root / "pipeline.yaml").read_text())["profiles"]["smoke"]["terrain_gen"]
-    cfg = build(TerrainGenConfig, params, "terrain_gen")
-    out = tmp_path_factory.mktemp("terrain")
-    baked = bake(cfg)
-    baked.heightfield.save(out / "terrain.npz")
-    write_tiles(baked, cfg, out / "tiles.parquet")
-    return {"heightfield": str(out / "terrain.npz"), "tiles": str(out / "tiles.parquet")}
+    return bake_smoke_terrain(tmp_path_factory.mktemp("terrain"))
 
 
 def _env_cfg(**terrain) -> dict:

@@ -19,7 +19,7 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-import yaml
+from smoke_terrain import bake_smoke_terrain
 
 from shared.config import build
 from shared.heightfield import Heightfield
@@ -62,20 +62,7 @@ def test_each_rank_takes_cuda_local_rank_for_torch_and_warp(environ, configured,
 @pytest.fixture(scope="module")
 def terrain(tmp_path_factory) -> dict:
     """terrain_gen's smoke profile bake (2 rows x 9 types of 4 m tiles at 5 cm), heightfield and tiles."""
-    from pathlib import Path
-
-    from stages.terrain_gen.bake import bake
-    from stages.terrain_gen.config import TerrainGenConfig
-    from stages.terrain_gen.tile_table import write_tiles
-
-    root = Path(__file__).resolve().parents[1]
-    params = yaml.safe_load((root / "pipeline.yaml").read_text())["profiles"]["smoke"]["terrain_gen"]
-    cfg = build(TerrainGenConfig, params, "terrain_gen")
-    out = tmp_path_factory.mktemp("terrain")
-    baked = bake(cfg)
-    baked.heightfield.save(out / "terrain.npz")
-    write_tiles(baked, cfg, out / "tiles.parquet")
-    return {"heightfield": str(out / "terrain.npz"), "tiles": str(out / "tiles.parquet")}
+    return bake_smoke_terrain(tmp_path_factory.mktemp("terrain"))
 
 
 def _env(backend: str, terrain: dict) -> ParkourEnv:
