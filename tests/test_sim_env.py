@@ -407,6 +407,28 @@ def test_depth_kernel_matches_mj_ray_on_bumpy_terrain() -> None:
     assert err.max() < 1e-3, f"max error {err.max():.5f} m at {np.unravel_index(err.argmax(), err.shape)}"
 
 
+def test_height_scan_gemm_equals_pointwise_lookup() -> None:
+    """HeightMap.scan (one GEMM + one grid_sample) equals height_at on the explicitly rotated and
+    translated points, to float rounding, on random bumps, from random poses, some off the grid."""
+    from shared.sim.heightmap import HeightMap, scan_pattern
+
+    rng = np.random.default_rng(11)
+    field = Heightfield(rng.uniform(-0.3, 0.3, (120, 90)).astype(np.float32), 0.05, (-2.0, -3.0))
+    hmap = HeightMap(field)
+    n = 64
+    xy = torch.as_tensor(rng.uniform(-3.0, 3.0, (n, 2)), dtype=torch.float32)
+    yaw = torch.as_tensor(rng.uniform(-math.pi, math.pi, n), dtype=torch.float32)
+    pattern = scan_pattern(1.6, 1.0, 0.1)  # [K, 2]
+    c, s = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
+    px, py = pattern[:, 0], pattern[:, 1]
+    points = torch.stack([xy[:, 0:1] + c * px - s * py, xy[:, 1:2] + s * px + c * py], dim=-1)  # [N, K, 2]
+    ref = hmap.height_at(points)
+    got = hmap.scan(xy, yaw, pattern)
+    assert got.shape == (n, len(pattern))
+    assert ref.std() > 0.1  # the bumps are seen
+    torch.testing.assert_close(got, ref, atol=2e-5, rtol=0)
+
+
 def test_depth_image_processing() -> None:
     import torch.nn.functional as F
 

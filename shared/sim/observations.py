@@ -48,11 +48,8 @@ def amp_frame(s: MdpState) -> torch.Tensor:
 
 def height_scan(s: MdpState, hmap: HeightMap, pattern: torch.Tensor, clip: float) -> torch.Tensor:
     """[N, K] terrain height minus base height at ``pattern`` [K, 2] points in the base yaw frame."""
-    yaw = yaw_of(s.base_quat)
-    c, sn = torch.cos(yaw)[:, None], torch.sin(yaw)[:, None]
-    px, py = pattern[:, 0], pattern[:, 1]
-    xy = torch.stack([s.base_pos[:, 0:1] + c * px - sn * py, s.base_pos[:, 1:2] + sn * px + c * py], dim=-1)
-    return (hmap.height_at(xy) - s.base_pos[:, 2:3]).clamp(-clip, clip)
+    heights = hmap.scan(s.base_pos[:, :2], yaw_of(s.base_quat), pattern)
+    return (heights - s.base_pos[:, 2:3]).clamp(-clip, clip)
 
 
 class History:
