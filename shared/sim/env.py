@@ -432,12 +432,13 @@ class ParkourEnv(VecEnv):
             self.command_level = commands.widen(self.command_level, self.episode_tracking[vel] /
                                                 self.max_episode_length, self.cfg.commands)
         values = self.metrics.finish(ids, type_id, self.level[ids], success)
-        for k in METRICS:
-            log[f"/metrics/{k}"] = float(values[k].mean())
-        for t, name in enumerate(self.tiles.type_names):
-            sel = type_id == t
-            if sel.any():
-                log[f"/metrics/{name}/success"] = float(values["success"][sel].mean())
+        means = torch.stack([values[k].mean() for k in METRICS]).tolist()
+        log |= {f"/metrics/{k}": m for k, m in zip(METRICS, means, strict=True)}
+        # per-type success in two bincounts and one read, not a masked mean per type
+        names = self.tiles.type_names
+        ended = torch.bincount(type_id, minlength=len(names)).tolist()
+        won = torch.bincount(type_id, weights=values["success"].double(), minlength=len(names)).tolist()
+        log |= {f"/metrics/{name}/success": w / e for name, e, w in zip(names, ended, won, strict=True) if e}
         cc = self.cfg.curriculum
         if cc.enabled:
             walked = (self.backend.state("qpos")[ids, :2].float() - self.spawn_xy[ids]).norm(dim=-1)
