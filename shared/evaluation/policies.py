@@ -54,6 +54,9 @@ class OnnxPolicy:
         feeds = {"history": flat.reshape(len(flat), policy_obs.HISTORY, policy_obs.OBS_DIM).cpu().numpy()}
         if "depth" in self.inputs:
             feeds["depth"] = obs[self.depth_group].cpu().numpy()
+        if "height_scan" in self.inputs:  # a privileged teacher's export: the x-major scan grid as an image
+            scan = obs["height_scan"]
+            feeds["height_scan"] = scan.reshape(len(scan), *self.session.get_inputs()[1].shape[1:]).cpu().numpy()
         actions = self.session.run(["actions"], {k: np.ascontiguousarray(v, np.float32) for k, v in feeds.items()})[0]
         return torch.from_numpy(actions)
 

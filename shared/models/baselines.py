@@ -39,11 +39,12 @@ class MLPActor(PolicyModel):
         frame_dim: int = policy_obs.OBS_DIM,
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
+        scan_shape: tuple[int, int] | list[int] | None = None,
     ) -> None:
         """Depth encoder (token only) and one MLP."""
         super().__init__(
             obs, obs_groups, obs_set, output_dim, history_frames=history_frames, frame_dim=frame_dim,
-            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg,
+            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg, scan_shape=scan_shape,
         )
         self.depth_encoder = DepthEncoder(
             self.depth_shape, token_dim=depth_token_dim, context_dim=0, **(depth_encoder_cfg or {})  # type: ignore[arg-type]
@@ -78,11 +79,12 @@ class MoEActor(PolicyModel):
         frame_dim: int = policy_obs.OBS_DIM,
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
+        scan_shape: tuple[int, int] | list[int] | None = None,
     ) -> None:
         """Depth encoder, ``num_experts`` expert MLPs (Instinct: 256-128-64) and the gating MLP."""
         super().__init__(
             obs, obs_groups, obs_set, output_dim, history_frames=history_frames, frame_dim=frame_dim,
-            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg,
+            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg, scan_shape=scan_shape,
         )
         if num_experts < 1:
             raise ValueError(f"MoEActor: num_experts must be >= 1, got {num_experts}")
@@ -135,11 +137,12 @@ class TransformerActor(PolicyModel):
         frame_dim: int = policy_obs.OBS_DIM,
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
+        scan_shape: tuple[int, int] | list[int] | None = None,
     ) -> None:
         """Memory tokens, depth token with its own type embedding, L pre-LN layers, action head."""
         super().__init__(
             obs, obs_groups, obs_set, output_dim, history_frames=history_frames, frame_dim=frame_dim,
-            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg,
+            obs_normalization=obs_normalization, distribution_cfg=distribution_cfg, scan_shape=scan_shape,
         )
         self.memory = HistoryMemory(frame_dim, token_dim, history_frames)
         self.depth_encoder = DepthEncoder(

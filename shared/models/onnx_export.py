@@ -4,6 +4,7 @@ Graph signature (batch dimension dynamic):
 
     inputs:  history [B, 8, 96]  float32, o_{t-7..t} oldest first, scaled as shared/policy_obs.py
              depth   [B, 1, 18, 32] float32 in [0, 1]              (models that use depth)
+             height_scan [B, 1, H, W] float32 (m)                  (instead of depth: privileged teachers)
     outputs: actions [B, 29]     deterministic action (Gaussian mean)
              predicted_states [B, 2, 67]  ŝ_{t+1:t+2}             (predicting models only)
 
@@ -41,6 +42,8 @@ class OnnxPolicy(nn.Module):
         self.predicts = model.predicts_future
         self.history_shape = (model.history_frames, model.frame_dim)
         self.depth_shape = model.depth_shape
+        self.image_name = "height_scan" if model.scan_shape is not None else "depth"
+        """The image input: depth, or a teacher's height scan [B, 1, H, W] (x-major grid)."""
 
     def forward(self, history: torch.Tensor, depth: torch.Tensor | None = None) -> Any:
         """(history, depth) -> actions, or (actions, predicted_states) for predicting models."""
@@ -60,7 +63,7 @@ class OnnxPolicy(nn.Module):
     @property
     def input_names(self) -> list[str]:
         """ONNX input names."""
-        return ["history", "depth"] if self.has_depth else ["history"]
+        return ["history", self.image_name] if self.has_depth else ["history"]
 
     @property
     def output_names(self) -> list[str]:

@@ -62,6 +62,7 @@ class ParkourFormerActor(PolicyModel):
         frame_dim: int = policy_obs.OBS_DIM,
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
+        scan_shape: tuple[int, int] | list[int] | None = None,
     ) -> None:
         """Build memory, depth encoder, query, L encoder layers, prediction and action heads.
 
@@ -84,6 +85,7 @@ class ParkourFormerActor(PolicyModel):
             obs_normalization=obs_normalization,
             distribution_cfg=distribution_cfg,
             uses_depth=rgbd_query or conditional_ffn,
+            scan_shape=scan_shape,
         )
         self.rgbd_query = rgbd_query
         self.conditional_ffn = conditional_ffn

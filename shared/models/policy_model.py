@@ -9,6 +9,10 @@ rsl-rl builds a model as ``Class(obs, obs_groups, obs_set, output_dim, **cfg)`` 
         -> raw distribution input [B, 29] (or [B, 2, 29]) and, optionally, predicted states [B, 2, 67]
 
 in ``policy_outputs``. The same function is what the ONNX export runs, so torch and ONNX agree.
+
+A privileged teacher reads the height scan instead of depth: with ``scan_shape=(H, W)`` a second 1D
+group of width H*W (the env's x-major scan grid) is reshaped to an image [B, 1, H, W] and takes
+depth's place, so every actor (and its depth encoder) can be a teacher unchanged.
 """
 
 from __future__ import annotations
@@ -50,10 +54,13 @@ class PolicyModel(nn.Module, ABC):
         obs_normalization: bool = True,
         distribution_cfg: dict | None = None,
         uses_depth: bool = True,
+        scan_shape: tuple[int, int] | list[int] | None = None,
     ) -> None:
         """Resolve the observation groups of ``obs_set`` and build the output distribution."""
         super().__init__()
         self.uses_depth = uses_depth
+        self.scan_shape: tuple[int, int] | None = tuple(scan_shape) if scan_shape is not None else None  # type: ignore[assignment]
+        """(H, W) of a 1D height-scan group read as the terrain image (teachers), or None (depth students)."""
         """Whether the model reads the depth group (ablations without RGB-D may not)."""
         self.history_frames = history_frames
         """Frames in the policy history (8)."""
@@ -63,7 +70,8 @@ class PolicyModel(nn.Module, ABC):
         """Action dimension (29)."""
         self.history_group, self.depth_group = self._resolve_groups(obs, obs_groups, obs_set)
         self.depth_shape: tuple[int, int, int] | None = (
-            tuple(obs[self.depth_group].shape[1:]) if self.depth_group is not None else None  # type: ignore[assignment]
+            (1, *self.scan_shape) if self.scan_shape is not None and self.depth_group is not None
+            else tuple(obs[self.depth_group].shape[1:]) if self.depth_group is not None else None  # type: ignore[assignment]
         )
         """(C, H, W) of the depth image, or None without depth."""
 
@@ -108,6 +116,8 @@ class PolicyModel(nn.Module, ABC):
         flat = obs[self.history_group]
         history = flat.reshape(*flat.shape[:-1], self.history_frames, self.frame_dim)
         depth = obs[self.depth_group] if (self.depth_group is not None and self.uses_depth) else None
+        if depth is not None and self.scan_shape is not None:
+            depth = depth.reshape(*depth.shape[:-1], 1, *self.scan_shape)  # [B, K] -> [B, 1, H, W]
         return history, depth
 
     def normalize_history(self, history: torch.Tensor) -> torch.Tensor:
@@ -194,7 +204,13 @@ class PolicyModel(nn.Module, ABC):
             if group not in obs:
                 raise ValueError(f"obs_groups['{obs_set}']: group '{group}' not in the observations {list(obs.keys())}")
             shape = obs[group].shape
-            if len(shape) == 2:
+            if len(shape) == 2 and self.scan_shape is not None and shape[-1] != self.history_frames * self.frame_dim:
+                h, w = self.scan_shape
+                if shape[-1] != h * w:
+                    raise ValueError(f"obs_groups['{obs_set}']: group '{group}' is [N, {shape[-1]}], expected the "
+                                     f"height scan [N, {h * w}] (scan_shape {h} x {w})")
+                two_d.append(group)
+            elif len(shape) == 2:
                 one_d.append(group)
             elif len(shape) == 4:
                 two_d.append(group)

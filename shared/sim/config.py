@@ -344,6 +344,11 @@ class HeightScanConfig:
         require(self.resolution > 0, "resolution", f"must be > 0, got {self.resolution}")
         require(self.size_x >= 0 and self.size_y >= 0, "size_x", "must be >= 0")
 
+    @property
+    def grid_shape(self) -> tuple[int, int]:
+        """(nx, ny) points of the x-major grid (shared/sim/heightmap.py ``scan_pattern``)."""
+        return int(round(self.size_x / self.resolution)) + 1, int(round(self.size_y / self.resolution)) + 1
+
 
 @dataclass
 class ObservationConfig:

@@ -56,6 +56,9 @@ class ModelConfig:
 
     actor: Literal["parkourformer", "mlp", "moe", "transformer"] = "parkourformer"
     """Actor architecture."""
+    perception: Literal["depth", "height_scan"] = "depth"
+    """What the actor sees of the terrain: the depth image (the paper) or the privileged height scan (a
+    teacher for stages/distill_eval's distillation; needs ``env.depth.enabled: false``, so no rendering)."""
     actor_kwargs: dict[str, Any] = field(default_factory=dict)
     """Constructor keys of the chosen actor, e.g. {rgbd_query: false} or {future_to_action: false}."""
     init_noise_std: float = 1.0
@@ -131,6 +134,9 @@ class TrainConfig:
         require(self.save_interval >= 1, "save_interval", "must be >= 1")
         require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
         require(self.max_row is None or self.max_row >= 0, "max_row", "must be >= 0")
+        require(self.model.perception != "height_scan" or not self.env.depth.enabled, "model.perception",
+                "height_scan reads the privileged scan instead of depth: set env.depth.enabled: false "
+                "(a teacher renders no depth)")
         max_steps = round(self.env.terminations.episode_length_s / CONTROL_DT)
         require(self.evaluation.steps <= max_steps, "evaluation.steps",
                 f"must be <= the episode length ({max_steps} steps), got {self.evaluation.steps}")
@@ -145,17 +151,22 @@ class TrainConfig:
         amp["motion_file"] = motion_file
         amp["step_dt"] = 0.02  # the env's control step: style weight is per second like the env's rewards
         ppo = to_dict(self.ppo)
+        actor_obs = ["policy", "depth"] if self.env.depth.enabled else ["policy"]
+        actor_kwargs = dict(self.model.actor_kwargs)
+        if self.model.perception == "height_scan":
+            actor_obs = ["policy", "height_scan"]
+            actor_kwargs["scan_shape"] = list(self.env.observations.height_scan.grid_shape)
         return {
             "num_steps_per_env": self.num_steps_per_env,
             "save_interval": self.save_interval,
-            "obs_groups": {"actor": ["policy", "depth"] if self.env.depth.enabled else ["policy"],
+            "obs_groups": {"actor": actor_obs,
                            "critic": ["critic", "height_scan"], "amp": ["amp"]},
             "algorithm": {"class_name": "stages.train.algorithms.joint_ppo:JointPPO", **ppo,
                           "prediction_cfg": to_dict(self.prediction), "amp_cfg": amp},
             "actor": {"class_name": ACTORS[self.model.actor],
                       "distribution_cfg": {"class_name": "GaussianDistribution",
                                            "init_std": self.model.init_noise_std, "std_type": "scalar"},
-                      **self.model.actor_kwargs},
+                      **actor_kwargs},
             "critic": {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": list(self.model.critic_hidden_dims),
                        "obs_normalization": True},
             "multi_gpu": None,
