@@ -26,8 +26,8 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 import torch
 
-from shared import g1, policy_obs
 from shared.config import build, to_dict
+from shared.deploy_metadata import deploy_metadata
 from shared.models import export_onnx
 from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
@@ -61,31 +61,6 @@ def select_tiles(src: Path, dst: Path, types: tuple[str, ...], max_row: int | No
                              pa.array([cols.index(c) for c in table["col"].to_pylist()], table.schema.field("col").type))
     pq.write_table(table, dst)
     return table.num_rows
-
-
-def command_envelope(env: ParkourEnv) -> dict[str, list[float]]:
-    """The velocity commands the policy was trained on (the curriculum's ranges when it stopped)."""
-    cc = env.cfg.commands
-    ranges = cc.ranges(env.command_level)
-    return {"lin_vel_x": list(ranges["lin_vel_x"]), "lin_vel_y": list(ranges["lin_vel_y"]),
-            "yaw_rate": list(ranges["yaw_rate"]), "goal_speed_max": float(cc.lin_vel_x[1]),
-            "stand_threshold": float(cc.stand_threshold), "curriculum_level": float(env.command_level)}
-
-
-def deploy_metadata(cfg: TrainConfig, env: ParkourEnv) -> dict:
-    """What the robot side needs besides the network, at full float precision (FACTS §8)."""
-    a = g1.ACTUATORS
-    return {
-        "command_envelope": command_envelope(env),
-        "joint_names": list(g1.JOINT_NAMES),
-        "kp": a.kp.tolist(), "kd": a.kd.tolist(), "effort_limit": a.effort_limit.tolist(),
-        "action_scale": a.action_scale.tolist(), "default_joint_pos": g1.DEFAULT_JOINT_POS.tolist(),
-        "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
-        "policy_obs_layout": [list(x) for x in policy_obs.LAYOUT], "policy_obs_scales": policy_obs.SCALES,
-        "history_frames": policy_obs.HISTORY, "actor": cfg.model.actor,
-        "depth": {"enabled": cfg.env.depth.enabled, "shape": [1, 18, 32], "near": cfg.env.depth.near,
-                  "far": cfg.env.depth.far},
-    }
 
 
 def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: str,
@@ -152,7 +127,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
-    export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg, env))
+    export_onnx(runner.alg.get_policy(), ctx.out("policy.onnx"), deploy_metadata(cfg.model.actor, cfg.env.depth, env))
     _summary(metrics)
 
 
