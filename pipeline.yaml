@@ -4,8 +4,10 @@
 # paper (the paper's scale, for a GPU).
 default_profile: cpu
 # A plain `pipeline run` (`make run`) builds these and their upstream: the ParkourFormer policy, its
-# evaluation and its bundle. `pipeline run --to tables` trains and compares every train instance.
-default_targets: [distill_eval, deploy]
+# evaluation and its bundle. `pipeline run --to distill_eval` adds the height-scan teacher, its
+# distilled depth student and the three-way evaluation; `--to tables` trains and compares every
+# train instance of Tables 1-3.
+default_targets: [evaluate, deploy]
 
 stages:
   motion_retarget:
@@ -50,6 +52,13 @@ stages:
       no_future:
         model: {actor_kwargs: {prediction_head: false}}
         amp: {window_future: false}
+      # The privileged teacher of the distill stage: reads the height scan, renders no depth. MLP is
+      # provisional, on the update throughput of benchmarks/ppo_update.py (MLP 4,126 samples/s vs
+      # ParkourFormer 3,009 on 2 cores); benchmarks/teacher_choice.py measures learning per wall-clock
+      # second of every actor on this observation and is what the choice should rest on.
+      teacher:
+        model: {actor: mlp, perception: height_scan}
+        env: {depth: {enabled: false}}
     deps:
       - artifacts/terrain_gen/terrain.npz
       - artifacts/terrain_gen/tiles.parquet
@@ -64,7 +73,8 @@ stages:
       - artifacts/train/train_tiles.parquet
       - artifacts/train/evaluation.json
 
-  distill_eval:
+  # The evaluation harness on the ParkourFormer policy alone (what `make run` builds).
+  evaluate:
     entry: stages.distill_eval.stage:run
     params:
       policies: [{path: artifacts/train/parkourformer/checkpoints}]   # the newest checkpoint; add rows to compare
@@ -73,6 +83,49 @@ stages:
       - artifacts/terrain_gen/tiles.parquet
       - artifacts/train/parkourformer/checkpoints
       - artifacts/train/parkourformer/policy.onnx
+      - artifacts/train/parkourformer/train_cfg.json
+    outs:
+      - artifacts/evaluate/eval.parquet
+      - artifacts/evaluate/tables.md
+      - artifacts/evaluate/tables.csv
+      - artifacts/evaluate/success_heatmap.png
+      - artifacts/evaluate/noise_sweep.png
+      - artifacts/evaluate/trajectories.png
+      - artifacts/evaluate/rollouts.mcap
+      - artifacts/evaluate/video
+
+  # DAgger from train@teacher (height scan) into a depth ParkourFormer (stages/distill_eval/README.md).
+  distill:
+    entry: stages.distill_eval.distill:run
+    params:
+      teacher: artifacts/train/teacher/checkpoints   # the newest checkpoint
+    deps:
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/train/teacher/checkpoints
+      - artifacts/train/teacher/train_cfg.json
+      - artifacts/train/teacher/train_tiles.parquet
+    outs:
+      - artifacts/distill/checkpoints
+      - artifacts/distill/policy.onnx
+      - artifacts/distill/train_cfg.json
+      - artifacts/distill/distill_metrics.parquet
+      - artifacts/distill/distill_curves.png
+
+  # Teacher (with its height scan), distilled student and the directly trained ParkourFormer on one harness.
+  distill_eval:
+    entry: stages.distill_eval.stage:run
+    params:
+      policies: [{path: artifacts/train/teacher/checkpoints, name: "teacher (height scan)"},
+                 {path: artifacts/distill/checkpoints, name: "student (distilled)"},
+                 {path: artifacts/train/parkourformer/checkpoints, name: "parkourformer (direct)"}]
+    deps:
+      - artifacts/terrain_gen/terrain.npz
+      - artifacts/terrain_gen/tiles.parquet
+      - artifacts/train/teacher/checkpoints
+      - artifacts/train/teacher/train_cfg.json
+      - artifacts/distill/checkpoints
+      - artifacts/distill/train_cfg.json
+      - artifacts/train/parkourformer/checkpoints
       - artifacts/train/parkourformer/train_cfg.json
     outs:
       - artifacts/distill_eval/eval.parquet
@@ -138,12 +191,24 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10, episodes: 1}
-    distill_eval:
+    evaluate:
       # the checkpoint and its ONNX export side by side (the ONNX row as an ablation: Table 3 is written too)
       policies: [{path: artifacts/train/parkourformer/checkpoints, name: smoke_pt},
                  {path: artifacts/train/parkourformer/policy.onnx, name: smoke_onnx, ablation: true}]
       protocol: {episodes: 1, episode_length_s: 1.0, num_envs: 36}
       noise: [clean, train, "gaussian:0.1", "latency:100"]
+      record_s: 0.4
+      video: false
+    distill:
+      iterations: 3
+      num_envs: 8
+      num_steps_per_env: 8
+      save_interval: 1
+      gradient_length: 4
+      teacher_prob: {anneal_iterations: 2}
+    distill_eval:
+      protocol: {episodes: 1, rows: [0], episode_length_s: 1.0, num_envs: 27}
+      noise: [clean, train]
       record_s: 0.4
       video: false
     # A 2-iteration policy cannot stand: smoke records the gate's failure in sim2sim.json and publishes.
@@ -177,7 +242,7 @@ profiles:
       amp: {hidden_dims: [256, 128], loss_coef: 0.005}
     # minutes on 2 cores: the rows the cpu run trained on, 4 episodes per cell, each corruption at one
     # strong level besides clean and the training noise
-    distill_eval:
+    evaluate:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
@@ -206,13 +271,16 @@ profiles:
       save_interval: 500
       device: cuda
       env: {num_envs: 4096, backend: warp, device: cuda}
-    # >= 256 episodes per cell (Sec. 4), a 3-level sweep of every corruption
-    distill_eval:
+    # DAgger on the GPU: the teacher's warp env with depth on, 4096 envs
+    distill: {device: cuda, num_envs: 4096, iterations: 3000, save_interval: 500, teacher_prob: {anneal_iterations: 1000}}
+    # >= 256 episodes per cell (Sec. 4), a 3-level sweep of every corruption (the same for both harness stages)
+    evaluate: &paper_eval
       protocol: {episodes: 256, num_envs: 4096}
       noise: [clean, train, "gaussian:0.02", "gaussian:0.05", "gaussian:0.1", "dropout:0.05", "dropout:0.1",
               "dropout:0.2", "edge:0.3", "edge:0.6", "edge:0.9", "latency:40", "latency:100", "latency:150",
               "frozen:0.1", "frozen:0.3", "frozen:0.5", "blur:1", "blur:2", "blur:3", "pose:1", "pose:2", "pose:3",
               "stereo:0.01", "stereo:0.02", "stereo:0.05"]
       record_episodes: 2
+    distill_eval: *paper_eval
     tables:
       protocol: {episodes: 256, num_envs: 4096}

@@ -119,3 +119,26 @@ def training_dynamics(metrics: dict[str, pa.Table], columns: tuple[str, ...], pa
             ax.text(0.5, 0.5, "not logged", ha="center", va="center", transform=ax.transAxes)
     fig.savefig(path, dpi=100, metadata={"Software": None})  # no timestamp: same data, same bytes
     plt.close(fig)
+
+
+def distill_curves(metrics: pa.Table, path: Path, title: str) -> None:
+    """distill_metrics.parquet: action loss, teacher-student action gap per terrain type, and p."""
+    it = np.asarray(metrics["iteration"].to_pylist())
+    cols = metrics.column_names
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.4))
+    panels = [("action loss", [c for c in cols if c in ("behavior", "prediction")]),
+              ("action gap (MSE) per terrain", [c for c in cols if c.startswith("action_gap_")]),
+              ("teacher action probability p", [c for c in cols if c in ("teacher_prob", "teacher_acted_fraction")])]
+    for ax, (name, keys) in zip(axes, panels, strict=True):
+        for k in keys:
+            v = np.asarray([np.nan if x is None else x for x in metrics[k].to_pylist()], float)
+            ax.plot(it, v, label=k.removeprefix("action_gap_"))
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("iteration")
+        if keys:
+            ax.legend(fontsize=6)
+    axes[0].set_yscale("log")
+    fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
