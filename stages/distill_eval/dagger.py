@@ -91,7 +91,7 @@ class DAgger(Distillation):
             return
         ids = self.terrain_of().to(self.device).long()  # [N]
         k = len(self.terrain_names)
-        if self._gap_sum.numel() != k:
+        if self._gap_sum.numel() != k or not self._gap_sum.is_inference():
             self._gap_sum, self._gap_count = torch.zeros(k, device=self.device), torch.zeros(k, device=self.device)
         self._gap_sum.index_add_(0, ids, gap)
         self._gap_count.index_add_(0, ids, torch.ones_like(gap))
@@ -136,8 +136,8 @@ class DAgger(Distillation):
         for i, name in enumerate(self.terrain_names):
             if i < self._gap_count.numel() and self._gap_count[i] > 0:
                 out[f"action_gap_{name}"] = float(self._gap_sum[i] / self._gap_count[i])
-        self._gap_sum.zero_()
-        self._gap_count.zero_()
+        # new buffers, not zero_(): these were made in the rollout's inference mode
+        self._gap_sum, self._gap_count = torch.zeros_like(self._gap_sum), torch.zeros_like(self._gap_count)
         self._teacher_steps = 0.0
         self.iteration += 1
         return out
