@@ -1,4 +1,5 @@
-"""distill_eval through the real pipeline (smoke profile): the train stage's checkpoint and ONNX export."""
+"""The evaluation harness through the real pipeline (smoke profile): the evaluate stage (what `make run` builds)
+on the train stage's checkpoint and ONNX export."""
 
 from __future__ import annotations
 
@@ -19,9 +20,9 @@ def test_smoke_pipeline_evaluates_the_trained_checkpoint_and_its_onnx(tmp_path) 
     shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
         ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
-                           "--to", "distill_eval"], capture_output=True, text=True, timeout=900)
+                           "--to", "evaluate"], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
-    out = dst / "artifacts/distill_eval"
+    out = dst / "artifacts/evaluate"
     t = pq.read_table(out / "eval.parquet")
     assert t.num_rows == 2 * 4 * 9 * 2  # 2 policies x 4 noise settings x 9 types x 2 rows x 1 episode
     rows = t.to_pylist()
@@ -38,4 +39,4 @@ def test_smoke_pipeline_evaluates_the_trained_checkpoint_and_its_onnx(tmp_path) 
         assert (out / name).stat().st_size > 1000, name
     status = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "status", "-p", "smoke"],
                             capture_output=True, text=True, timeout=300)
-    assert "distill_eval: up-to-date" in status.stdout, status.stdout
+    assert "evaluate: up-to-date" in status.stdout, status.stdout

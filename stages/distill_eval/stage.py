@@ -69,6 +69,9 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
     name = spec.name or str(train_cfg["stage"].get("model", {}).get("actor", file.stem))
     digest = blake3.blake3(file.read_bytes()).hexdigest()[:16]
     env_cfg = env_config(train_cfg, terrain, tiles)
+    # A privileged teacher reads the height scan (its env renders no depth, so the depth noise passes it by).
+    perception = "height_scan" if "height_scan" in train_cfg["rsl_rl"]["obs_groups"]["actor"] else \
+        "depth" if "depth" in train_cfg["rsl_rl"]["obs_groups"]["actor"] else "proprioception"
     rows: list[dict] = []
     policy = None
     for setting_name in cfg.noise:
@@ -83,7 +86,8 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
         recs = rollout(run.env, policy, run.cells, cfg.protocol.episodes, cfg.protocol.seed)
         run.env.close()
         for r in recs:
-            rows.append({"model": name, "ablation": spec.ablation, "policy_file": file.name, "checkpoint_hash": digest,
+            rows.append({"model": name, "ablation": spec.ablation, "perception": perception,
+                         "policy_file": file.name, "checkpoint_hash": digest,
                          "noise": setting.name, "corruption": setting.corruption, "strength": setting.strength, **r})
     return name, rows, policy, env_cfg
 
@@ -105,6 +109,12 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
              "\n## Table 2: target-near ratio and tracking velocity\n",
              tables.markdown(t2, ["target_near_ratio", "tracking_vel"], ["Target Near Ratio", "Tracking Vel"],
                              digits=3)]
+    if "perception" in table.column_names:
+        scan = sorted({m for m, p in zip(table["model"].to_pylist(), table["perception"].to_pylist(), strict=True)
+                       if p == "height_scan"})
+        if scan:
+            parts.insert(1, f"Evaluated with the privileged height scan instead of depth: {', '.join(scan)} "
+                            "(no depth noise reaches it: its noise-sweep rows are the same episodes).\n")
     sections = [("table1_success", t1, [*types, "mean"]), ("table2", t2, ["target_near_ratio", "tracking_vel"])]
     if abl:
         parts += ["\n## Table 3: ablations, success rate (%)\n", tables.markdown(t3, [*types, "mean"], [*types, "Mean"])]

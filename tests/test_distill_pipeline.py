@@ -1,0 +1,67 @@
+"""Teacher -> student -> three-way evaluation through the real pipeline (smoke profile, ~1.5 min on 2 cores):
+`pipeline run --to distill_eval` trains train@teacher on the height scan, distils the depth student and
+evaluates teacher, student and the directly trained ParkourFormer on one harness."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import onnx
+import pyarrow.parquet as pq
+import pytest
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+pytestmark = pytest.mark.slow
+
+
+def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_three(tmp_path) -> None:
+    dst = tmp_path / "repo"
+    shutil.copytree(ROOT, dst, ignore=shutil.ignore_patterns(
+        ".venv", ".git", "artifacts", ".pipeline", "pipeline.lock", "__pycache__", ".pytest_cache", "*.egg-info"))
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
+                           "--to", "distill_eval"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    ran = (proc.stdout + proc.stderr)
+    for stage in ("train@teacher", "train@parkourformer", "distill", "distill_eval"):
+        assert f"{stage}: done" in ran, stage
+    assert "evaluate: done" not in ran and "deploy: done" not in ran  # not upstream of distill_eval
+
+    # the teacher read the height scan and rendered no depth
+    teacher_cfg = json.loads((dst / "artifacts/train/teacher/train_cfg.json").read_text())
+    assert teacher_cfg["rsl_rl"]["obs_groups"]["actor"] == ["policy", "height_scan"]
+    assert teacher_cfg["stage"]["env"]["depth"]["enabled"] is False
+    assert teacher_cfg["rsl_rl"]["actor"]["scan_shape"] == [17, 11]
+
+    out = dst / "artifacts/distill"
+    m = pq.read_table(out / "distill_metrics.parquet").to_pylist()
+    assert [r["iteration"] for r in m] == [0, 1, 2]
+    assert [r["teacher_prob"] for r in m] == pytest.approx([1.0, 0.5, 0.0])  # smoke: annealed over 2 iterations
+    assert [r["teacher_acted_fraction"] for r in m] == pytest.approx([1.0, m[1]["teacher_acted_fraction"], 0.0])
+    assert all(r["behavior"] > 0 for r in m)
+    gaps = [k for k in m[0] if k.startswith("action_gap_")]
+    assert {"action_gap_rough_ground", "action_gap_climb_slope"} <= set(gaps)
+    ckpt = torch.load(out / "checkpoints/model_2.pt", weights_only=True)
+    assert set(ckpt) >= {"student_state_dict", "teacher_state_dict", "actor_state_dict", "iter"}
+    assert (out / "distill_curves.png").stat().st_size > 1000
+    meta = {p.key: p.value for p in onnx.load(str(out / "policy.onnx")).metadata_props}
+    assert meta["inputs"] == "history, depth" and "kp" in meta and json.loads(meta["control_dt"]) == 0.02
+
+    ev = pq.read_table(dst / "artifacts/distill_eval/eval.parquet").to_pylist()
+    models = {r["model"]: r["perception"] for r in ev}
+    assert models == {"teacher (height scan)": "height_scan", "student (distilled)": "depth",
+                      "parkourformer (direct)": "depth"}
+    assert len(ev) == 3 * 2 * 9  # 3 policies x 2 noise settings x 9 types x row 0 x 1 episode
+    # no depth noise reaches the teacher: its clean and train episodes are the same
+    t = {(r["terrain_type"], r["noise"]): r["distance"] for r in ev if r["model"] == "teacher (height scan)"}
+    assert all(np.isclose(t[(ty, "clean")], t[(ty, "train")]) for ty, _ in t)
+    md = (dst / "artifacts/distill_eval/tables.md").read_text()
+    for row in ("| teacher (height scan) |", "| student (distilled) |", "| parkourformer (direct) |",
+                "privileged height scan instead of depth: teacher (height scan)",
+                "## Success rate (%) per depth-noise setting: student (distilled)"):
+        assert row in md, row
