@@ -247,6 +247,21 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
+    # SIZING-TEACHER
+    train@teacher:
+      iterations: 200
+    # SIZING-DISTILL
+    distill:
+      iterations: 150
+      num_envs: 256
+      num_steps_per_env: 24
+      save_interval: 50
+      teacher_prob: {anneal_iterations: 60}
+    # SIZING-EVAL
+    distill_eval:
+      protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
+      noise: [clean, train, "gaussian:0.05", "dropout:0.1", "latency:100"]
+      record_s: 4.0
     # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances
     tables:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}

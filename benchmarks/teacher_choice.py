@@ -66,6 +66,7 @@ def train_for(actor: str, base: dict, budget_s: float, inputs: tuple[Path, Path,
                            "metrics_path": str(tmp / f"{actor}_metrics.parquet"),
                            "tensorboard_dir": str(tmp / f"{actor}_tb"), "total_iterations": 1}
     runner = TrainRunner(env, train_cfg, log_dir=str(tmp / f"{actor}_ckpt"), device=cfg.device)
+    runner.logger.git_status_repos = []  # learn(1) per iteration: no repository snapshot each call
     rows, times = [], []
     t_start = time.perf_counter()
     while time.perf_counter() - t_start < budget_s:

@@ -243,3 +243,45 @@ def test_distill_config_refuses_bad_values():
         DistillConfig(depth=DepthConfig(enabled=False))
     with pytest.raises(Exception, match="teacher"):
         DistillConfig(teacher="/abs/teacher.pt")
+
+
+# ------------------------------------------------------------------ multi-GPU reduction (gloo on CPU)
+def _reduce_worker(rank: int, world: int, port: int, queue) -> None:
+    import os
+
+    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    torch.set_num_threads(1)
+    torch.distributed.init_process_group("gloo", rank=rank, world_size=world)
+    try:
+        env = RecordingEnv(4)
+        runner = make_runner(env, {"start": 0.0, "end": 0.0, "anneal_iterations": 0})  # seeded: same weights
+        alg = runner.alg
+        alg.is_multi_gpu, alg.gpu_world_size = True, world
+        for p in alg.student.parameters():
+            p.grad = torch.full_like(p, float(rank + 1))
+        alg.reduce_parameters()
+        head = torch.cat([p.grad.flatten() for p in alg.student.prediction_head.parameters()])
+        enc = torch.cat([p.grad.flatten() for p in alg.student.depth_encoder.parameters()])
+        queue.put((rank, head.min().item(), head.max().item(), enc.min().item(), enc.max().item()))
+    finally:
+        torch.distributed.destroy_process_group()
+
+
+def test_multi_gpu_reduction_averages_the_whole_student_incl_prediction_head():
+    import os
+
+    import torch.multiprocessing as mp
+
+    ctx = mp.get_context("spawn")
+    queue = ctx.Queue()
+    port = 29700 + os.getpid() % 1000
+    procs = [ctx.Process(target=_reduce_worker, args=(r, 2, port, queue)) for r in range(2)]
+    for p in procs:
+        p.start()
+    results = sorted(queue.get(timeout=120) for _ in procs)
+    for p in procs:
+        p.join(timeout=60)
+        assert p.exitcode == 0
+    for _, head_min, head_max, enc_min, enc_max in results:
+        assert head_min == head_max == pytest.approx(1.5)  # mean of 1 and 2
+        assert enc_min == enc_max == pytest.approx(1.5)

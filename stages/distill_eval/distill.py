@@ -14,7 +14,7 @@ models as training and the evaluation harness (one depth pipeline). Writes ``art
   share and the teacher-student action gap per terrain type; ``distill_curves.png``.
 
 Multi-GPU: under torchrun every rank distils (rsl-rl's NCCL setup, gradients all-reduced by
-``Distillation.reduce_parameters``), rank 0 writes; see ``python -m stages.distill_eval.distill_main``.
+``Distillation.reduce_parameters``), rank 0 writes; see stages/distill_eval/distill_main.py.
 """
 
 from __future__ import annotations
@@ -81,6 +81,27 @@ def check_teacher_layout(teacher_cfg: dict[str, Any], obs: TensorDict, where: Pa
     return groups
 
 
+def rsl_rl_cfg(cfg: DistillConfig, teacher_actor: dict[str, Any], teacher_groups: list[str], rank: int = 0) -> dict:
+    """The ``train_cfg`` dict of rsl-rl's DistillationRunner (``teacher_actor``: the teacher run's rsl_rl actor)."""
+    student = {"class_name": cfg.student.class_name, **cfg.student.actor_kwargs,
+               "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.student.action_std,
+                                    "std_type": "scalar"}}
+    return {
+        "num_steps_per_env": cfg.num_steps_per_env,
+        "save_interval": cfg.save_interval,
+        "obs_groups": {"student": STUDENT_GROUPS, "teacher": teacher_groups},
+        "algorithm": {"class_name": "stages.distill_eval.dagger:DAgger", "num_learning_epochs": cfg.num_learning_epochs,
+                      "gradient_length": cfg.gradient_length, "learning_rate": cfg.learning_rate,
+                      "max_grad_norm": cfg.max_grad_norm, "loss_type": cfg.loss,
+                      "teacher_prob": to_dict(cfg.teacher_prob), "prediction_loss_coef": cfg.prediction_loss_coef,
+                      "seed": cfg.seed + rank},
+        "student": student,
+        "teacher": dict(teacher_actor),
+        "multi_gpu": None,
+        "check_for_nan": True,
+    }
+
+
 def run(cfg: DistillConfig, ctx: StageContext) -> None:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
@@ -97,23 +118,7 @@ def run(cfg: DistillConfig, ctx: StageContext) -> None:
     env = ParkourEnv(build(EnvConfig, env_dict, "distill.env"))
     teacher_groups = check_teacher_layout(teacher_cfg, env.get_observations(), teacher_cfg_path)
 
-    student = {"class_name": cfg.student.class_name, **cfg.student.actor_kwargs,
-               "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.student.action_std,
-                                    "std_type": "scalar"}}
-    train_cfg = {
-        "num_steps_per_env": cfg.num_steps_per_env,
-        "save_interval": cfg.save_interval,
-        "obs_groups": {"student": STUDENT_GROUPS, "teacher": teacher_groups},
-        "algorithm": {"class_name": "stages.distill_eval.dagger:DAgger", "num_learning_epochs": cfg.num_learning_epochs,
-                      "gradient_length": cfg.gradient_length, "learning_rate": cfg.learning_rate,
-                      "max_grad_norm": cfg.max_grad_norm, "loss_type": cfg.loss,
-                      "teacher_prob": to_dict(cfg.teacher_prob), "prediction_loss_coef": cfg.prediction_loss_coef,
-                      "seed": cfg.seed + rank},
-        "student": student,
-        "teacher": dict(teacher_cfg["rsl_rl"]["actor"]),
-        "multi_gpu": None,
-        "check_for_nan": True,
-    }
+    train_cfg = rsl_rl_cfg(cfg, dict(teacher_cfg["rsl_rl"]["actor"]), teacher_groups, rank)
     ckpt_dir = ctx.out("checkpoints/x").parent
     if rank == 0:
         train_cfg["logger"] = {"class_name": "stages.distill_eval.distill_metrics:DistillMetrics",
@@ -127,8 +132,9 @@ def run(cfg: DistillConfig, ctx: StageContext) -> None:
         if not src.is_file():
             raise FileNotFoundError(f"distill.resume_from: {cfg.resume_from} does not exist")
         runner.load(str(src))
-        if "student_state_dict" not in torch.load(src, weights_only=True, map_location="cpu"):
-            raise ValueError(f"distill.resume_from: {cfg.resume_from} is not a student checkpoint")
+        if not runner.alg.teacher_loaded or runner.current_learning_iteration == 0:
+            raise ValueError(f"distill.resume_from: {cfg.resume_from} is not a student checkpoint "
+                             "(no student_state_dict: a train checkpoint only gives the teacher)")
         print(f"distill: resumed from {cfg.resume_from} at iteration {runner.current_learning_iteration}", flush=True)
     else:
         runner.load(str(teacher_file))  # actor_state_dict -> the teacher
