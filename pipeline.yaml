@@ -247,17 +247,26 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
-    # SIZING-TEACHER
+    # `--to distill_eval` (teacher + student + evaluation) is sized for ~45 min on a quiet 2-core machine
+    # once train@parkourformer is built (by `make run`; from a fresh clone it adds its ~29 min).
+    # Per-iteration costs measured on the shared machine (load from another engineer's benchmarks) beside
+    # ParkourFormer's own iteration in the same minutes, scaled by its quiet 6.3 s (11.4 s shared):
+    # train@teacher (MLP on the height scan, no depth), benchmarks/train_iteration.py --set model.actor=mlp
+    # --set model.perception=height_scan --set env.depth.enabled=false: 6.27 s shared -> ~3.5 s quiet;
+    # 320 iterations ~18.5 min + its before/after evaluation and export ~1.5 min = ~20 min.
     train@teacher:
-      iterations: 200
-    # SIZING-DISTILL
+      iterations: 320
+      save_interval: 80
+    # distill, benchmarks/distill_iteration.py: 4.33 s shared (collection 2.6, update 1.7) -> ~2.4 s quiet
+    # for 256 envs x 24 steps; 300 iterations ~12 min. p anneals from 1 to 0 over the first 40%.
     distill:
-      iterations: 150
+      iterations: 300
       num_envs: 256
       num_steps_per_env: 24
-      save_interval: 50
-      teacher_prob: {anneal_iterations: 60}
-    # SIZING-EVAL
+      save_interval: 75
+      teacher_prob: {anneal_iterations: 120}
+    # teacher, student and parkourformer, 5 noise settings each: ~40 s per policy and setting (the evaluate
+    # stage's measured cpu protocol), 3 x 5 x 40 s ~10 min
     distill_eval:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "latency:100"]
