@@ -160,9 +160,31 @@ stages:
     deps:
       - artifacts/terrain_gen/terrain.npz
       - artifacts/terrain_gen/tiles.parquet
-      - artifacts/train/*/checkpoints
-      - artifacts/train/*/train_cfg.json
-      - artifacts/train/*/metrics.parquet
+      # every instance of Tables 1-3 by name, not artifacts/train/*/...: the wildcard would train train@teacher too
+      - artifacts/train/parkourformer/checkpoints
+      - artifacts/train/parkourformer/train_cfg.json
+      - artifacts/train/parkourformer/metrics.parquet
+      - artifacts/train/mlp/checkpoints
+      - artifacts/train/mlp/train_cfg.json
+      - artifacts/train/mlp/metrics.parquet
+      - artifacts/train/moe/checkpoints
+      - artifacts/train/moe/train_cfg.json
+      - artifacts/train/moe/metrics.parquet
+      - artifacts/train/transformer/checkpoints
+      - artifacts/train/transformer/train_cfg.json
+      - artifacts/train/transformer/metrics.parquet
+      - artifacts/train/no_mse/checkpoints
+      - artifacts/train/no_mse/train_cfg.json
+      - artifacts/train/no_mse/metrics.parquet
+      - artifacts/train/no_rgbd/checkpoints
+      - artifacts/train/no_rgbd/train_cfg.json
+      - artifacts/train/no_rgbd/metrics.parquet
+      - artifacts/train/no_rgbd_query/checkpoints
+      - artifacts/train/no_rgbd_query/train_cfg.json
+      - artifacts/train/no_rgbd_query/metrics.parquet
+      - artifacts/train/no_future/checkpoints
+      - artifacts/train/no_future/train_cfg.json
+      - artifacts/train/no_future/metrics.parquet
     outs:
       - artifacts/tables/eval.parquet
       - artifacts/tables/tables.md
