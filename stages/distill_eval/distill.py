@@ -169,8 +169,14 @@ def _runner(env: ParkourEnv, train_cfg: dict, log_dir: str | None, device: str, 
         raise
 
 
+ACTOR_NAMES = {"ParkourFormerActor": "parkourformer", "MLPActor": "mlp", "MoEActor": "moe",
+               "TransformerActor": "transformer"}
+"""Model class -> the actor name train's ONNX metadata uses (stages/train/config.py ACTORS)."""
+
+
 def _student_name(cfg: DistillConfig) -> str:
-    return cfg.student.class_name.rsplit(":", 1)[-1]
+    cls = cfg.student.class_name.rsplit(":", 1)[-1]
+    return ACTOR_NAMES.get(cls, cls)
 
 
 def _write_student_cfg(path: Path, cfg: DistillConfig, env_dict: dict, train_cfg: dict, teacher: Path) -> None:
