@@ -285,3 +285,19 @@ def test_multi_gpu_reduction_averages_the_whole_student_incl_prediction_head():
     for _, head_min, head_max, enc_min, enc_max in results:
         assert head_min == head_max == pytest.approx(1.5)  # mean of 1 and 2
         assert enc_min == enc_max == pytest.approx(1.5)
+
+
+def test_the_teacher_train_config_reads_the_height_scan_and_renders_no_depth():
+    from shared.config import build
+    from stages.train.config import TrainConfig
+
+    cfg = build(TrainConfig, {"model": {"actor": "moe", "perception": "height_scan"},
+                              "env": {"depth": {"enabled": False},
+                                      "observations": {"height_scan": {"size_x": 1.2, "resolution": 0.2}}}}, "train")
+    rl = cfg.rsl_rl_cfg("motions.parquet", "cpu")
+    assert rl["obs_groups"]["actor"] == ["policy", "height_scan"]
+    assert rl["actor"]["scan_shape"] == [7, 6]  # 1.2 m / 0.2 + 1 along x, 1.0 m / 0.2 + 1 along y
+    with pytest.raises(Exception, match=r"train.model.perception: .*env.depth.enabled: false"):
+        build(TrainConfig, {"model": {"perception": "height_scan"}}, "train")
+    depth = build(TrainConfig, {}, "train").rsl_rl_cfg("m", "cpu")
+    assert depth["obs_groups"]["actor"] == ["policy", "depth"] and "scan_shape" not in depth["actor"]
