@@ -301,3 +301,14 @@ def test_the_teacher_train_config_reads_the_height_scan_and_renders_no_depth():
         build(TrainConfig, {"model": {"perception": "height_scan"}}, "train")
     depth = build(TrainConfig, {}, "train").rsl_rl_cfg("m", "cpu")
     assert depth["obs_groups"]["actor"] == ["policy", "depth"] and "scan_shape" not in depth["actor"]
+
+
+def test_dagger_updates_move_the_student_toward_the_teacher():
+    env = RecordingEnv(32)
+    runner = make_runner(env, {"start": 0.0, "end": 0.0, "anneal_iterations": 0}, prediction_loss_coef=0.0)
+    losses = []
+    for _ in range(20):
+        rollout(runner, env, 4)
+        losses.append(runner.alg.update()["behavior"])
+    # fresh random states every step: the loss is measured before each update, on states not yet trained on
+    assert np.mean(losses[-3:]) < 0.75 * losses[0], losses
