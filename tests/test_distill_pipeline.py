@@ -65,3 +65,15 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
                 "privileged height scan instead of depth: teacher (height scan)",
                 "## Success rate (%) per depth-noise setting: student (distilled)"):
         assert row in md, row
+
+    # resume from the student checkpoint: iteration 3 follows 2, the teacher and p's schedule carry on
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
+                           "--to", "distill", "-s", "distill.resume_from=artifacts/distill/checkpoints/model_2.pt",
+                           "-s", "distill.iterations=1"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "resumed from artifacts/distill/checkpoints/model_2.pt at iteration 3" in (out / "log.txt").read_text()
+    m = pq.read_table(out / "distill_metrics.parquet").to_pylist()
+    assert [r["iteration"] for r in m] == [3] and m[0]["teacher_prob"] == 0.0
+    resumed = torch.load(out / "checkpoints/model_3.pt", weights_only=True)
+    assert resumed["iter"] == 3
+    assert all(torch.equal(resumed["teacher_state_dict"][k], v) for k, v in ckpt["teacher_state_dict"].items())

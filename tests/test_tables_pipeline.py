@@ -99,5 +99,5 @@ def test_every_param_of_the_real_pipeline_validates_without_torch() -> None:
     assert proc.returncode == 0, proc.stderr
     heavy, classes = proc.stdout.splitlines()
     assert heavy == "[]"
-    assert classes == str(sorted(["CompareConfig", "DeployConfig", "DistillEvalConfig", "RetargetConfig",
+    assert classes == str(sorted(["CompareConfig", "DeployConfig", "DistillConfig", "DistillEvalConfig", "RetargetConfig",
                                   "TerrainGenConfig", "TrainConfig"]))
