@@ -35,9 +35,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from train_iteration import build_inputs  # noqa: E402
+
 from shared.config import build, deep_merge, to_dict  # noqa: E402
 from shared.pipeline.spec import load  # noqa: E402
-from train_iteration import build_inputs  # noqa: E402
 
 ACTORS = ("mlp", "moe", "transformer", "parkourformer")
 

@@ -8,8 +8,6 @@ the student's ONNX export matches torch; a teacher of another observation layout
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
 import pytest
 import torch
