@@ -8,7 +8,8 @@ temporary folder. The learning figure is rsl-rl's ``Train/mean_reward`` (mean en
 - ``<actor>_iteration_s`` (median), ``<actor>_iterations_count``;
 - ``<actor>_mean_reward_first`` / ``_final`` (mean of the first / last 3 logged iterations);
 - ``<actor>_reward_gain_per_hour``: (final - first) / wall seconds x 3600, the ranking figure;
-- ``<actor>_curriculum_level_final`` and ``<actor>_tracking_vel_final`` where the env logged them;
+- ``<actor>_curriculum_level_final``, ``<actor>_tracking_vel_final`` and ``<actor>_episode_length_final``
+  (steps) where logged: the return is what PPO maximises, these say what it bought;
 - ``best_actor_name``: the actor with the largest gain per hour.
 
 Writes artifacts/bench/teacher_choice.json.
@@ -84,7 +85,8 @@ def train_for(actor: str, base: dict, budget_s: float, inputs: tuple[Path, Path,
     if first is not None and final is not None:
         out |= {f"{actor}_mean_reward_first": first, f"{actor}_mean_reward_final": final,
                 f"{actor}_reward_gain_per_hour": (final - first) / wall * 3600.0}
-    for key, name in (("curriculum/mean_level", "curriculum_level_final"), ("metrics/tracking_vel", "tracking_vel_final")):
+    for key, name in (("curriculum/mean_level", "curriculum_level_final"), ("metrics/tracking_vel", "tracking_vel_final"),
+                      ("Train/mean_episode_length", "episode_length_final")):
         v = _mean(rows[-3:], key)
         if v is not None:
             out[f"{actor}_{name}"] = v
