@@ -77,3 +77,13 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     resumed = torch.load(out / "checkpoints/model_3.pt", weights_only=True)
     assert resumed["iter"] == 3
     assert all(torch.equal(resumed["teacher_state_dict"][k], v) for k, v in ckpt["teacher_state_dict"].items())
+
+    # the torchrun entry (one process here): the same stage outside the engine, params as pipeline.yaml resolves
+    alone = tmp_path / "standalone"
+    proc = subprocess.run([sys.executable, "-m", "stages.distill_eval.distill_main", "-p", "smoke", "-s", "iterations=1",
+                           "--out", str(alone)], capture_output=True, text=True, timeout=600, cwd=dst)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert (alone / "policy.onnx").is_file() and (alone / "checkpoints/model_0.pt").is_file()
+    bad = subprocess.run([sys.executable, "-m", "stages.distill_eval.distill_main", "-p", "smoke", "-s", "iterations=0",
+                          "--out", str(tmp_path / "bad")], capture_output=True, text=True, timeout=120, cwd=dst)
+    assert bad.returncode == 2 and "distill.iterations" in bad.stderr
