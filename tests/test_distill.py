@@ -28,6 +28,15 @@ TEACHER = {"class_name": "shared.models.baselines:MLPActor", "hidden_dims": [32]
            "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": 1.0, "std_type": "scalar"}}
 
 
+@pytest.fixture(autouse=True)
+def one_torch_thread():
+    """Tiny models: one thread is ~100x faster than two spinning on a shared 2-core machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
 class RecordingEnv(VecEnv):
     """rsl-rl VecEnv with ParkourEnv's groups: random observations, every received action recorded."""
 
@@ -146,14 +155,14 @@ def test_teacher_probability_anneals_as_configured():
     with pytest.raises(Exception, match="start"):
         TeacherProbSchedule(start=1.5)
     # the algorithm follows the schedule per update (rollouts of iteration i use p(i))
-    env = RecordingEnv(64)
+    env = RecordingEnv(32)
     runner = make_runner(env, {"start": 1.0, "end": 0.0, "anneal_iterations": 2})
     seen = []
     for _ in range(3):
         _, _, acted, _ = rollout(runner, env, 4)
         seen.append((runner.alg.update()["teacher_prob"], torch.stack(acted).float().mean().item()))
     assert [p for p, _ in seen] == [1.0, 0.5, 0.0]
-    assert seen[0][1] == 1.0 and seen[2][1] == 0.0 and 0.3 < seen[1][1] < 0.7
+    assert seen[0][1] == 1.0 and seen[2][1] == 0.0 and 0.3 < seen[1][1] < 0.7  # 128 draws at p = 0.5
 
 
 def test_resume_from_a_student_checkpoint(tmp_path):
