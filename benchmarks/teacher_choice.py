@@ -13,7 +13,7 @@ temporary folder. The learning figure is rsl-rl's ``Train/mean_reward`` (mean en
 - ``best_actor_name``: the actor with the largest gain per hour.
 
 Writes artifacts/bench/teacher_choice.json.
-Usage: python benchmarks/teacher_choice.py [--budget-s 600] [--actors mlp moe transformer parkourformer]
+Usage: python benchmarks/teacher_choice.py [--budget-s 300] [--actors mlp moe transformer parkourformer]
 """
 
 from __future__ import annotations
@@ -98,7 +98,7 @@ def train_for(actor: str, base: dict, budget_s: float, inputs: tuple[Path, Path,
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="cpu")
-    ap.add_argument("--budget-s", type=float, default=600.0, help="wall-clock training budget per actor")
+    ap.add_argument("--budget-s", type=float, default=300.0, help="wall-clock training budget per actor")
     ap.add_argument("--actors", nargs="+", default=list(ACTORS), choices=ACTORS)
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/teacher_choice.json")
     args = ap.parse_args()
