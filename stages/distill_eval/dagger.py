@@ -28,6 +28,7 @@ import torch.nn as nn
 from rsl_rl.algorithms import Distillation
 from tensordict import TensorDict
 
+from shared import amp_state
 from shared.future_targets import prediction_targets
 from stages.distill_eval.distill_config import TeacherProbSchedule
 
@@ -47,8 +48,8 @@ class DAgger(Distillation):
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
         """Draws of the teacher-acts coin (its own stream: the env's randomness is untouched)."""
         T, N = storage.num_transitions_per_env, storage.num_envs
-        self.next_amp = torch.zeros(T, N, 67, device=self.device)
-        """[T, N, 67] s_{t+1} of every stored step (before reset), the prediction targets' source."""
+        self.next_amp = torch.zeros(T, N, amp_state.AMP_DIM, device=self.device)
+        """[T, N, AMP_DIM] s_{t+1} of every stored step (before reset), the prediction targets' source."""
         self.terrain_of: Callable[[], torch.Tensor] | None = None
         """Set by the stage: the terrain type id [N] of each env now (for the per-terrain action gap)."""
         self.terrain_names: tuple[str, ...] = ()
