@@ -132,6 +132,8 @@ def status_cmd(ctx: click.Context, profile: str | None, as_json: bool) -> None:
         click.echo(click.style(f"{name}: {s.state}", fg=_STATE_STYLE[s.state]))
         for r in s.reasons:
             click.echo(f"    {r}")
+        for n in s.notes:
+            click.echo(click.style(f"    ({n})", dim=True))
 
 
 @main.command("dag")
@@ -159,10 +161,13 @@ def dag_cmd(ctx: click.Context, mermaid: bool) -> None:
         for name, st in spec.stages.items():
             for up in st.upstream:
                 click.echo(f"    {ident[up]} --> {ident[name]}")
+            for up in st.after:  # an optional dep: ordering only
+                click.echo(f"    {ident[up]} -. optional .-> {ident[name]}")
         return
     for name, st in spec.stages.items():
         ups = ", ".join(st.upstream) if st.upstream else "(source)"
-        click.echo(f"{name}  <- {ups}")
+        opt = f"  (optional: {', '.join(st.after)})" if st.after else ""
+        click.echo(f"{name}  <- {ups}{opt}")
         for o in st.outs:
             click.echo(f"    -> {o}")
 

@@ -25,16 +25,28 @@ class StageContext:
     """Declared deps, repo-relative path as written in pipeline.yaml -> absolute path."""
     profile: str = "cpu"
     """The profile whose params were resolved."""
+    optional: dict[str, Path] = field(default_factory=dict)
+    """The ``optional_deps`` present when the run started (what the lock hashed), repo-relative -> absolute."""
+    absent: tuple[str, ...] = ()
+    """The ``optional_deps`` that were absent (recorded so in the lock): names only, never to be read."""
 
     def dep(self, rel: str) -> Path:
-        """Absolute path of a declared dep; a stage may read nothing else from artifacts/."""
-        try:
+        """Absolute path of a declared dep or a present optional dep; a stage may read nothing else from artifacts/."""
+        if rel in self.deps:
             return self.deps[rel]
-        except KeyError:
-            raise KeyError(
-                f"stage {self.name!r} reads {rel!r}, which is not among its deps in pipeline.yaml "
-                f"(declared: {sorted(self.deps)})"
-            ) from None
+        if rel in self.optional:
+            return self.optional[rel]
+        if rel in self.absent:
+            raise KeyError(f"stage {self.name!r} reads {rel!r}, an optional dep that is absent in this run "
+                           "(check ctx.optional_dep(rel) for None first)")
+        raise KeyError(
+            f"stage {self.name!r} reads {rel!r}, which is not among its deps or optional_deps in pipeline.yaml "
+            f"(declared: {sorted([*self.deps, *self.optional, *self.absent])})"
+        )
+
+    def optional_dep(self, rel: str) -> Path | None:
+        """Like ``dep``, but None for a declared optional dep that is absent in this run."""
+        return None if rel in self.absent else self.dep(rel)
 
     def out(self, rel: str) -> Path:
         """Path inside the temporary output folder; parents are created."""
@@ -43,8 +55,13 @@ class StageContext:
         return p
 
     @classmethod
-    def standalone(cls, name: str, out_dir: str | Path, deps: dict[str, Path] | None = None) -> StageContext:
-        """A context for running a stage outside the engine (tests, ``python -m stages.x``)."""
+    def standalone(cls, name: str, out_dir: str | Path, deps: dict[str, Path] | None = None,
+                   optional: dict[str, Path] | None = None) -> StageContext:
+        """A context for running a stage outside the engine (tests, ``python -m stages.x``); ``optional``
+        are optional deps, sorted into present and absent as the engine does."""
         out = Path(out_dir).resolve()
         out.mkdir(parents=True, exist_ok=True)
-        return cls(name=name, out_dir=out, repo_root=Path.cwd(), deps=dict(deps or {}))
+        opt = dict(optional or {})
+        return cls(name=name, out_dir=out, repo_root=Path.cwd(), deps=dict(deps or {}),
+                   optional={k: p for k, p in opt.items() if p.exists()},
+                   absent=tuple(k for k, p in opt.items() if not p.exists()))

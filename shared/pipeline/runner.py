@@ -8,6 +8,10 @@ Selection (``dvc repro`` semantics):
 - ``--force``: every selected stage runs, stale or not (with named stages:
   them and their downstream).
 
+An optional dep's producer is never selected for it; when it is selected anyway,
+it runs first (the topological order holds those edges too), and the consumer,
+checked after it, is stale if the optional dep appeared or changed.
+
 A stage writes into ``artifacts/.tmp/<stage>-<pid>-<n>/``. Only when it exits 0
 with every declared out present is the old ``artifacts/<stage>/`` moved aside,
 the new one renamed into place and the lock updated. A failure or a kill at any
@@ -34,7 +38,7 @@ from shared.pipeline import codehash, lock
 from shared.pipeline.activity import Activity, pid_alive
 from shared.pipeline.hashing import LOG_NAME, HashCache
 from shared.pipeline.spec import PipelineSpec, SpecError, params_dict
-from shared.pipeline.status import MISSING, UP_TO_DATE, StageStatus, StatusChecker, raw_params
+from shared.pipeline.status import MISSING, UP_TO_DATE, StageStatus, StatusChecker, optional_record, raw_params
 
 STATE_DIR = ".pipeline"
 """Engine state beside pipeline.yaml: the run lock and the hash cache (git-ignored)."""
@@ -160,9 +164,13 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
             prod = spec.producer_of(d)
             raise RunError(f"stage {name}: dep {d} is missing" + (f" (run stage {prod} first)" if prod else ""))
         deps[d] = {"hash": e.hash, "size": e.size}
+    # hashed now, like deps: the stage sees exactly the optional deps this record calls present
+    optional = {d: optional_record(cache, root / d) for d in st.optional_deps}
 
     job = {"root": str(root), "name": name, "entry": st.entry, "params": params_dict(cfg), "profile": profile,
-           "out_dir": str(tmp), "deps": {d: str(root / d) for d in st.deps}}
+           "out_dir": str(tmp), "deps": {d: str(root / d) for d in st.deps},
+           "optional": {d: str(root / d) for d, r in optional.items() if not r.get("absent")},
+           "absent": [d for d, r in optional.items() if r.get("absent")]}
     job_path = tmp_root / f"{tmp.name}.job.json"
     job_path.write_text(json.dumps(job))
 
@@ -229,6 +237,7 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
         "params": params_dict(cfg),
         "params_raw": raw,
         "deps": deps,
+        **({"optional_deps": optional} if optional else {}),  # path -> hash and size, or {"absent": true}
         "code": {"hash": codehash.combined(code), "files": code},
         "outs": outs,
         "duration_s": round(duration, 3),

@@ -12,6 +12,10 @@ Schema::
           <key>: {key: value, ...}        #   its params over the stage's; outs under artifacts/<name>/<key>/
         deps: [path, ...]                 # files, or other stages' outs (that makes the DAG edges);
                                           #   artifacts/<matrix>/*/<out>: that out of every instance
+        optional_deps: [path, ...]        # inputs used if present (same paths as deps, none also in deps):
+                                          #   hashed when present, recorded absent when not; a run never
+                                          #   builds their producer for them, but one it builds anyway runs
+                                          #   first; the stage sees the present ones (ctx.optional)
         outs: [artifacts/<name>/..., ...] # files or folders under artifacts/<name>/
     profiles:
       <profile>:
@@ -109,6 +113,10 @@ class Stage:
     """The config dataclass of the entry's first parameter (``object`` until ``config_cls`` imports it)."""
     upstream: list[str] = field(default_factory=list)
     """Stages whose outs this stage depends on."""
+    optional_deps: list[str] = field(default_factory=list)
+    """Repo-relative paths read if present (``optional_deps:``)."""
+    after: list[str] = field(default_factory=list)
+    """Producers of optional deps: ordering only (run first when the same run builds them), never pulled in."""
     base: str = ""
     """The declared stage name (the matrix name for an instance, else ``name``)."""
     instance: str | None = None
@@ -155,15 +163,16 @@ class PipelineSpec:
     # ----------------------------------------------------------------- graph
 
     def downstream(self, names: list[str]) -> list[str]:
-        """``names`` plus every stage depending on them, in topological order."""
+        """``names`` plus every stage depending on them (optional deps included), in topological order."""
         keep = set(names)
         for name, st in self.stages.items():
-            if any(u in keep for u in st.upstream):
+            if any(u in keep for u in st.upstream + st.after):
                 keep.add(name)
         return [n for n in self.stages if n in keep]
 
     def upstream_closure(self, names: list[str]) -> list[str]:
-        """``names`` plus everything they depend on, in topological order."""
+        """``names`` plus everything they depend on, in topological order (optional deps' producers are not
+        followed: an optional input never pulls its producer into a run)."""
         keep = set(names)
         for name in reversed(list(self.stages)):
             if name in keep:
@@ -401,11 +410,11 @@ def _parse_stage(name: str, raw: Any, at: Callable[..., str], root: Path) -> lis
         raise SpecError(f"{where}: a stage name is letters, digits, '_', '.', '-' ('@' names matrix instances)")
     if not isinstance(raw, dict):
         raise SpecError(f"{where}: expected a mapping")
-    bad = set(raw) - {"entry", "params", "matrix", "deps", "outs"}
+    bad = set(raw) - {"entry", "params", "matrix", "deps", "optional_deps", "outs"}
     if bad:
         k = sorted(bad)[0]
         raise SpecError(f"{at('stages', name, k)}: stages.{name}.{k}: unknown key (known: entry, params, matrix, "
-                        "deps, outs)")
+                        "deps, optional_deps, outs)")
     if "entry" not in raw or not isinstance(raw["entry"], str):
         raise SpecError(f"{where}.entry: missing (expected 'package.module:function')")
     params = raw.get("params") or {}
@@ -413,6 +422,8 @@ def _parse_stage(name: str, raw: Any, at: Callable[..., str], root: Path) -> lis
         raise SpecError(f"{at('stages', name, 'params')}: stages.{name}.params: expected a mapping")
     deps = [_norm_rel(d, f"{at('stages', name, 'deps', str(i))}: stages.{name}.deps[{i}]")
             for i, d in enumerate(_str_list(raw.get("deps"), f"{where}.deps"))]
+    optional = [_norm_rel(d, f"{at('stages', name, 'optional_deps', str(i))}: stages.{name}.optional_deps[{i}]")
+                for i, d in enumerate(_str_list(raw.get("optional_deps"), f"{where}.optional_deps"))]
     outs = []
     for i, o in enumerate(_str_list(raw.get("outs"), f"{where}.outs")):
         loc = f"{at('stages', name, 'outs', str(i))}: stages.{name}.outs[{i}]"
@@ -424,7 +435,8 @@ def _parse_stage(name: str, raw: Any, at: Callable[..., str], root: Path) -> lis
     if not outs:
         raise SpecError(f"{where}.outs: a stage must declare at least one out")
     if "matrix" not in raw:
-        return [Stage(name=name, entry=raw["entry"], params=params, deps=deps, outs=outs, base=name)]
+        return [Stage(name=name, entry=raw["entry"], params=params, deps=deps, outs=outs, base=name,
+                      optional_deps=optional)]
     matrix = raw["matrix"]
     mwhere = f"{at('stages', name, 'matrix')}: stages.{name}.matrix"
     if not isinstance(matrix, dict) or not matrix:
@@ -439,27 +451,39 @@ def _parse_stage(name: str, raw: Any, at: Callable[..., str], root: Path) -> lis
             raise SpecError(f"{iwhere}: expected a mapping of params (or nothing)")
         iouts = [f"artifacts/{name}/{key}/" + str(PurePosixPath(*PurePosixPath(o).parts[2:])) for o in outs]
         out.append(Stage(name=f"{name}@{key}", entry=raw["entry"], params=params, deps=list(deps), outs=iouts,
-                         base=name, instance=key, instance_params=dict(iparams or {})))
+                         base=name, instance=key, instance_params=dict(iparams or {}),
+                         optional_deps=list(optional)))
     return out
 
 
-def _expand_deps(stages: dict[str, Stage], matrices: dict[str, list[str]], at: Callable[..., str]) -> None:
-    """``artifacts/<matrix>/*/<out>`` -> that out of every instance, in matrix order."""
+def _expand_paths(st: Stage, key: str, paths: list[str], stages: dict[str, Stage], matrices: dict[str, list[str]],
+                  at: Callable[..., str]) -> list[tuple[str, int]]:
+    """``artifacts/<matrix>/*/<out>`` -> that out of every instance, in matrix order; each with its list index."""
+    out: list[tuple[str, int]] = []
+    for i, d in enumerate(paths):
+        parts = PurePosixPath(d).parts
+        if "*" not in d:
+            out.append((d, i))
+            continue
+        loc = f"{at('stages', st.base, key, str(i))}: stages.{st.base}.{key}[{i}]"
+        if len(parts) < 4 or parts[0] != "artifacts" or parts[2] != "*" or "*" in d.replace("/*/", "/", 1):
+            raise SpecError(f"{loc}: {d!r}: a wildcard dep is artifacts/<matrix>/*/<out>")
+        if parts[1] not in matrices:
+            raise SpecError(f"{loc}: {d!r}: {parts[1]!r} is not a matrix stage")
+        rest = str(PurePosixPath(*parts[3:]))
+        out += [(f"{stages[inst].folder}/{rest}", i) for inst in matrices[parts[1]]]
+    return out
+
+
+def _expand_deps(stages: dict[str, Stage], matrices: dict[str, list[str]], at: Callable[..., str]
+                 ) -> dict[str, list[tuple[str, int]]]:
+    """Expand the wildcards of deps and optional_deps; returns stage -> [(optional dep, its index)]."""
+    optional = {}
     for st in stages.values():
-        deps: list[str] = []
-        for i, d in enumerate(st.deps):
-            parts = PurePosixPath(d).parts
-            if "*" not in d:
-                deps.append(d)
-                continue
-            loc = f"{at('stages', st.base, 'deps', str(i))}: stages.{st.base}.deps[{i}]"
-            if len(parts) < 4 or parts[0] != "artifacts" or parts[2] != "*" or "*" in d.replace("/*/", "/", 1):
-                raise SpecError(f"{loc}: {d!r}: a wildcard dep is artifacts/<matrix>/*/<out>")
-            if parts[1] not in matrices:
-                raise SpecError(f"{loc}: {d!r}: {parts[1]!r} is not a matrix stage")
-            rest = str(PurePosixPath(*parts[3:]))
-            deps += [f"{stages[inst].folder}/{rest}" for inst in matrices[parts[1]]]
-        st.deps = deps
+        st.deps = [d for d, _ in _expand_paths(st, "deps", st.deps, stages, matrices, at)]
+        optional[st.name] = _expand_paths(st, "optional_deps", st.optional_deps, stages, matrices, at)
+        st.optional_deps = [d for d, _ in optional[st.name]]
+    return optional
 
 
 def load(path: Path | None = None, *, import_entries: bool = False) -> PipelineSpec:
@@ -499,7 +523,7 @@ def load(path: Path | None = None, *, import_entries: bool = False) -> PipelineS
         if parsed[0].instance is not None:
             matrices[name] = [st.name for st in parsed]
         stages.update((st.name, st) for st in parsed)
-    _expand_deps(stages, matrices, at)
+    optional = _expand_deps(stages, matrices, at)
 
     spec = PipelineSpec(root=root, path=path, stages=stages, profiles={}, default_profile="cpu", lines=lines,
                         matrices=matrices)
@@ -517,15 +541,35 @@ def load(path: Path | None = None, *, import_entries: bool = False) -> PipelineS
             elif prod not in st.upstream:
                 st.upstream.append(prod)
 
+    # optional deps -> ordering edges only; they may be absent, so an unknown one under artifacts/ (written by
+    # stages alone) is what a typo looks like, and one that overlaps a dep would be hashed and required twice
+    for name, st in stages.items():
+        for d, i in optional[name]:
+            loc = f"{at('stages', st.base, 'optional_deps', str(i))}: stages.{st.base}.optional_deps[{i}]"
+            for j, dep in enumerate(st.deps):
+                a, b = PurePosixPath(d), PurePosixPath(dep)
+                if a == b or b in a.parents or a in b.parents:
+                    raise SpecError(f"{loc}: {d!r} is also a dep ({dep!r}); list it in deps or optional_deps, not both")
+            if st.optional_deps.count(d) > 1:
+                raise SpecError(f"{loc}: {d!r} is listed twice")
+            prod = spec.producer_of(d)
+            if prod == name:
+                raise SpecError(f"{loc}: {d!r} is the stage's own out")
+            if prod is None and PurePosixPath(d).parts[:1] == ("artifacts",):
+                raise SpecError(f"{loc}: unknown optional dep {d!r}: no stage declares it as an out "
+                                "(only stages write under artifacts/)")
+            if prod is not None and prod not in st.upstream and prod not in st.after:
+                st.after.append(prod)
+
     # topological order (Kahn), reporting a cycle by its members
     order: list[str] = []
-    indeg = {n: len(s.upstream) for n, s in stages.items()}
+    indeg = {n: len(s.upstream) + len(s.after) for n, s in stages.items()}
     ready = [n for n in stages if indeg[n] == 0]
     while ready:
         n = ready.pop(0)
         order.append(n)
         for m, s in stages.items():
-            if n in s.upstream:
+            if n in s.upstream or n in s.after:
                 indeg[m] -= 1
                 if indeg[m] == 0:
                     ready.append(m)

@@ -4,11 +4,17 @@ A stage is stale when its resolved params, its code, a dep's content, an
 output's content or a key package version differs from what the lock recorded,
 or when an upstream stage is itself stale or missing. It is missing when it
 never ran or one of its outputs is gone.
+
+An optional dep counts by its content alone: the stage is stale when it appeared,
+disappeared or changed since the lock recorded it (an unrecorded one counts as
+absent). Its producer's state does not propagate: ``--to <stage>`` never builds
+that producer, so a stale one would leave the stage stale for good.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from shared.config import deep_merge, flatten
@@ -29,10 +35,22 @@ class StageStatus:
     """up-to-date, stale or missing."""
     reasons: list[str] = field(default_factory=list)
     """Human-readable causes, each naming what changed."""
+    notes: list[str] = field(default_factory=list)
+    """What does not make it stale but is worth knowing (an optional dep that is absent)."""
 
     def to_json(self) -> dict[str, Any]:
         """JSON form for ``pipeline status --json``."""
-        return {"state": self.state, "reasons": self.reasons}
+        return {"state": self.state, "reasons": self.reasons, "notes": self.notes}
+
+
+ABSENT = {"absent": True}
+"""Lock record of an optional dep that was not there when the stage ran."""
+
+
+def optional_record(cache: HashCache, path: Path) -> dict[str, Any]:
+    """Lock record of an optional dep: its hash and size, or ``ABSENT``."""
+    e = cache.entry(path)
+    return dict(ABSENT) if e is None else {"hash": e.hash, "size": e.size}
 
 
 def raw_params(spec: PipelineSpec, name: str, profile: str, overrides: dict[str, dict[str, Any]]) -> dict[str, Any]:
@@ -116,6 +134,23 @@ class StatusChecker:
             elif old_deps.get(dep, {}).get("hash") != e.hash:
                 reasons.append(f"dep {dep}{via} changed")
 
+        old_opt = rec.get("optional_deps", {})
+        notes: list[str] = []
+        for dep in st.optional_deps:
+            new = optional_record(self.cache, root / dep)
+            # a lock from before the dep was optional has it among deps; none at all: it was absent
+            old = old_opt.get(dep) or rec.get("deps", {}).get(dep) or ABSENT
+            prod = spec.producer_of(dep)
+            via = f" (output of stage {prod})" if prod else ""
+            if new.get("absent"):
+                notes.append(f"optional dep {dep} is absent" + (f"; `pipeline run --to {prod}` builds it" if prod else ""))
+            if old.get("absent") and not new.get("absent"):
+                reasons.append(f"optional dep {dep}{via} appeared")
+            elif new.get("absent") and not old.get("absent"):
+                reasons.append(f"optional dep {dep}{via} disappeared")
+            elif old.get("hash") != new.get("hash"):
+                reasons.append(f"optional dep {dep}{via} changed")
+
         old_outs = rec.get("outs", {})
         for out in st.outs:
             e = self.cache.entry(root / out)
@@ -129,7 +164,7 @@ class StatusChecker:
 
         if state == UP_TO_DATE and reasons:
             state = STALE
-        return StageStatus(name, state, reasons)
+        return StageStatus(name, state, reasons, notes)
 
     def all(self) -> dict[str, StageStatus]:
         """State of every stage, in topological order."""

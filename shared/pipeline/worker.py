@@ -37,7 +37,9 @@ def main(job_path: str) -> int:
     fn, cfg_cls = _import_entry(job["entry"], f"stages.{job['name']}.entry", root)
     cfg = build(cfg_cls, job["params"], job["name"])
     ctx = StageContext(name=job["name"], out_dir=Path(job["out_dir"]), repo_root=root,
-                       deps={k: Path(v) for k, v in job["deps"].items()}, profile=job["profile"])
+                       deps={k: Path(v) for k, v in job["deps"].items()}, profile=job["profile"],
+                       optional={k: Path(v) for k, v in job.get("optional", {}).items()},
+                       absent=tuple(job.get("absent", ())))
     print(f"[pipeline] stage {job['name']} (profile {job['profile']}) -> {ctx.out_dir}", flush=True)
     fn(cfg, ctx)
     return 0
