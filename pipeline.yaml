@@ -5,8 +5,8 @@
 default_profile: cpu
 # A plain `pipeline run` (`make run`) builds these and their upstream: the ParkourFormer policy, its
 # evaluation and its bundle. `pipeline run --to distill_eval` adds the height-scan teacher, its
-# distilled depth student and the three-way evaluation; `--to tables` trains and compares every
-# train instance of Tables 1-3.
+# distilled depth student and their evaluation, with the ParkourFormer row if that policy is built
+# (it is not trained for it); `--to tables` trains and compares every train instance of Tables 1-3.
 default_targets: [evaluate, deploy]
 
 stages:
@@ -111,13 +111,16 @@ stages:
       - artifacts/distill/distill_metrics.parquet
       - artifacts/distill/distill_curves.png
 
-  # Teacher (with its height scan), distilled student and the directly trained ParkourFormer on one harness.
+  # Teacher (with its height scan), distilled student and, if present, the directly trained ParkourFormer on
+  # one harness. train@parkourformer is an optional dep: `--to distill_eval` does not train it (~29 min on
+  # cpu); once it exists (`make run`, or `pipeline run --to train@parkourformer`) this stage is stale and
+  # its next run adds the row; a full `pipeline run` trains it first.
   distill_eval:
     entry: stages.distill_eval.stage:run
     params:
       policies: [{path: artifacts/train/teacher/checkpoints, name: "teacher (height scan)"},
                  {path: artifacts/distill/checkpoints, name: "student (distilled)"},
-                 {path: artifacts/train/parkourformer/checkpoints, name: "parkourformer (direct)"}]
+                 {path: artifacts/train/parkourformer/checkpoints, name: "parkourformer (direct)", optional: true}]
     deps:
       - artifacts/terrain_gen/terrain.npz
       - artifacts/terrain_gen/tiles.parquet
@@ -125,6 +128,7 @@ stages:
       - artifacts/train/teacher/train_cfg.json
       - artifacts/distill/checkpoints
       - artifacts/distill/train_cfg.json
+    optional_deps:
       - artifacts/train/parkourformer/checkpoints
       - artifacts/train/parkourformer/train_cfg.json
     outs:
@@ -270,7 +274,8 @@ profiles:
               "pose:2", "stereo:0.02"]
       record_s: 4.0
     # `--to distill_eval` (teacher + student + evaluation) is sized for ~45 min on a quiet 2-core machine
-    # once train@parkourformer is built (by `make run`; from a fresh clone it adds its ~29 min).
+    # with the parkourformer row (built by `make run`); from a fresh clone it does not train
+    # train@parkourformer (an optional dep) and evaluates two policies, ~3 min less.
     # Per-iteration costs measured on the shared machine (load from another engineer's benchmarks) beside
     # ParkourFormer's own iteration in the same minutes, scaled by its quiet 6.3 s (11.4 s shared):
     # train@teacher (MLP on the height scan, no depth), benchmarks/train_iteration.py --set model.actor=mlp
@@ -287,8 +292,8 @@ profiles:
       num_steps_per_env: 24
       save_interval: 75
       teacher_prob: {anneal_iterations: 120}
-    # teacher, student and parkourformer, 5 noise settings each: ~40 s per policy and setting (the evaluate
-    # stage's measured cpu protocol), 3 x 5 x 40 s ~10 min
+    # teacher, student and parkourformer (if built), 5 noise settings each: ~40 s per policy and setting (the
+    # evaluate stage's measured cpu protocol), 3 x 5 x 40 s ~10 min (2 x 5 x 40 s ~7 min without it)
     distill_eval:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "latency:100"]

@@ -205,3 +205,42 @@ def test_render_model_crops_the_terrain_to_the_recorded_tiles(smoke_terrain) -> 
     b = tiles.bounds[pick].numpy()
     assert (nx - 1) * field.resolution >= b[:, 1].max() - b[:, 0].min() + 1.0 - 2 * field.resolution
     assert (ny - 1) * field.resolution >= b[:, 3].max() - b[:, 2].min() + 1.0 - 2 * field.resolution
+
+
+def test_optional_row_whose_path_is_absent_is_skipped_and_a_required_one_is_an_error(tmp_path, capsys) -> None:
+    from stages.distill_eval.stage import policy_rows
+
+    teacher, direct = "artifacts/train/teacher/checkpoints", "artifacts/train/parkourformer/checkpoints"
+    (tmp_path / teacher).mkdir(parents=True)
+    (tmp_path / teacher / "model_4.pt").write_bytes(b"")
+    rows = [{"path": teacher, "name": "teacher"}, {"path": direct, "name": "parkourformer (direct)", "optional": True}]
+    cfg = build(DistillEvalConfig, {"policies": rows}, "distill_eval")
+    # what the engine passes when train@parkourformer was never built: the optional dep is absent
+    ctx = StageContext(name="distill_eval", out_dir=tmp_path / "out", repo_root=tmp_path,
+                       deps={teacher: tmp_path / teacher}, absent={direct: "train@parkourformer"})
+    assert [(s.name, f.name) for s, f in policy_rows(cfg, ctx)] == [("teacher", "model_4.pt")]
+    assert capsys.readouterr().out == (f"parkourformer (direct): {direct} absent, row skipped; "
+                                       "run `pipeline run --to train@parkourformer` to add it\n")
+    # once present the row is evaluated, from the path the engine hashed
+    (tmp_path / direct).mkdir(parents=True)
+    (tmp_path / direct / "model_9.pt").write_bytes(b"")
+    ctx.optional, ctx.absent = {direct: tmp_path / direct}, {}
+    assert [f.name for _, f in policy_rows(cfg, ctx)] == ["model_4.pt", "model_9.pt"]
+    # a row that is not optional on an absent optional dep is an error naming the path and the stage to run
+    ctx.optional, ctx.absent = {}, {direct: "train@parkourformer"}
+    required = build(DistillEvalConfig, {"policies": [rows[0], {"path": direct}]}, "distill_eval")
+    with pytest.raises(FileNotFoundError, match=f"{direct} is absent .*--to train@parkourformer.*optional: true"):
+        policy_rows(required, ctx)
+    # so is an optional row whose path is not declared at all (a typo must not be skipped silently)
+    typo = build(DistillEvalConfig, {"policies": [{"path": "artifacts/train/parkourfomer/checkpoints",
+                                                   "optional": True}]}, "distill_eval")
+    with pytest.raises(KeyError, match="parkourfomer/checkpoints', which is not among its deps or optional_deps"):
+        policy_rows(typo, ctx)
+    # a repo-relative or absolute optional row outside artifacts/ is skipped when the file is absent
+    only_optional = build(DistillEvalConfig, {"policies": [{"path": str(tmp_path / "nope.onnx"), "optional": True}]},
+                          "distill_eval")
+    with pytest.raises(FileNotFoundError, match="every row is optional and absent"):
+        policy_rows(only_optional, ctx)
+    with pytest.raises(FileNotFoundError, match="nope.onnx: policy file does not exist"):
+        policy_rows(build(DistillEvalConfig, {"policies": [{"path": str(tmp_path / "nope.onnx")}]}, "distill_eval"),
+                    ctx)

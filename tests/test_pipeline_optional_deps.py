@@ -43,7 +43,7 @@ def test_to_consumer_does_not_build_the_optional_producer(repo: Path) -> None:
     assert "beta@two" not in proc.stdout + proc.stderr
     assert ran(pipeline(repo, "run", "--to", "viewer")) == ["alpha", "viewer"]
     assert not (repo / "artifacts/beta").exists()
-    assert seen(repo) == f"seen\ndeps: artifacts/alpha/numbers.txt\nabsent {OPT}\nabsent data/extra.txt\n"
+    assert seen(repo) == f"seen\ndeps: artifacts/alpha/numbers.txt\nabsent {OPT} (stage beta@two)\nabsent data/extra.txt\n"
     rec = lock(repo)["viewer"]
     assert rec["optional_deps"] == {OPT: {"absent": True}, "data/extra.txt": {"absent": True}}
     assert OPT not in rec["deps"]
@@ -89,7 +89,7 @@ def test_changed_then_deleted_optional_dep_makes_consumer_stale(repo: Path) -> N
     assert st["state"] == "stale" and st["reasons"] == [f"optional dep {OPT} (output of stage beta@two) disappeared"]
     assert ran(pipeline(repo, "run", "--to", "viewer")) == ["viewer"]  # and beta@two is not rebuilt for it
     assert not (repo / "artifacts/beta/two").exists()
-    assert f"absent {OPT}" in seen(repo)
+    assert f"absent {OPT} (stage beta@two)" in seen(repo)
     assert lock(repo)["viewer"]["optional_deps"][OPT] == {"absent": True}
 
     (repo / "data/extra.txt").write_text("extra\n")  # an optional file no stage produces

@@ -27,8 +27,9 @@ class StageContext:
     """The profile whose params were resolved."""
     optional: dict[str, Path] = field(default_factory=dict)
     """The ``optional_deps`` present when the run started (what the lock hashed), repo-relative -> absolute."""
-    absent: tuple[str, ...] = ()
-    """The ``optional_deps`` that were absent (recorded so in the lock): names only, never to be read."""
+    absent: dict[str, str | None] = field(default_factory=dict)
+    """The ``optional_deps`` that were absent (recorded so in the lock) -> the stage that builds each (None: no
+    stage does); names only, for messages: nothing of them is to be read."""
 
     def dep(self, rel: str) -> Path:
         """Absolute path of a declared dep or a present optional dep; a stage may read nothing else from artifacts/."""
@@ -64,4 +65,4 @@ class StageContext:
         opt = dict(optional or {})
         return cls(name=name, out_dir=out, repo_root=Path.cwd(), deps=dict(deps or {}),
                    optional={k: p for k, p in opt.items() if p.exists()},
-                   absent=tuple(k for k, p in opt.items() if not p.exists()))
+                   absent={k: None for k, p in opt.items() if not p.exists()})

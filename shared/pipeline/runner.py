@@ -170,7 +170,7 @@ def execute_stage(spec: PipelineSpec, name: str, cfg: Any, profile: str, raw: di
     job = {"root": str(root), "name": name, "entry": st.entry, "params": params_dict(cfg), "profile": profile,
            "out_dir": str(tmp), "deps": {d: str(root / d) for d in st.deps},
            "optional": {d: str(root / d) for d, r in optional.items() if not r.get("absent")},
-           "absent": [d for d, r in optional.items() if r.get("absent")]}
+           "absent": {d: spec.producer_of(d) for d, r in optional.items() if r.get("absent")}}
     job_path = tmp_root / f"{tmp.name}.job.json"
     job_path.write_text(json.dumps(job))
 

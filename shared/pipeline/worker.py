@@ -39,7 +39,7 @@ def main(job_path: str) -> int:
     ctx = StageContext(name=job["name"], out_dir=Path(job["out_dir"]), repo_root=root,
                        deps={k: Path(v) for k, v in job["deps"].items()}, profile=job["profile"],
                        optional={k: Path(v) for k, v in job.get("optional", {}).items()},
-                       absent=tuple(job.get("absent", ())))
+                       absent=dict(job.get("absent", {})))
     print(f"[pipeline] stage {job['name']} (profile {job['profile']}) -> {ctx.out_dir}", flush=True)
     fn(cfg, ctx)
     return 0

@@ -18,6 +18,9 @@ class PolicySpec:
     """Row name in the tables (empty: the actor name from train_cfg.json)."""
     ablation: bool = False
     """Listed in Table 3 (ablations) instead of Table 1."""
+    optional: bool = False
+    """Skip the row, with a log line, when its path is absent (an ``optional_deps`` path in pipeline.yaml);
+    a row that is not optional and whose path is absent is an error naming the path."""
 
     def __post_init__(self) -> None:
         require(bool(self.path), "path", "must name a .pt, .onnx or checkpoint folder")

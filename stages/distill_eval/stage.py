@@ -135,8 +135,7 @@ def run(cfg: DistillEvalConfig, ctx: StageContext) -> None:
     terrain, tiles = ctx.dep(TERRAIN), ctx.dep(TILES)
     rows: list[dict] = []
     first = None
-    for spec in cfg.policies:
-        file = resolve_policy_file(_policy_path(spec, ctx))
+    for spec, file in policy_rows(cfg, ctx):
         name, recs, policy, env_cfg = evaluate_policy(spec, file, cfg, terrain, tiles)
         if any(r["model"] == name for r in rows):
             raise ValueError(f"distill_eval.policies: two policies are named {name!r}; give each a name")
@@ -153,14 +152,37 @@ def run(cfg: DistillEvalConfig, ctx: StageContext) -> None:
         ctx.out("video/SKIPPED.txt").write_text("record_episodes: 0\n")
 
 
-def _policy_path(spec: PolicySpec, ctx: StageContext) -> Path:
-    """A policy under artifacts/ must be a declared dep (the engine hashes it); others are repo-relative."""
+def policy_rows(cfg: DistillEvalConfig, ctx: StageContext) -> list[tuple[PolicySpec, Path]]:
+    """(row, policy file) of every row to evaluate; an optional row whose path is absent is skipped and logged."""
+    out = []
+    for spec in cfg.policies:
+        path = _policy_path(spec, ctx)
+        if path is None:
+            producer = ctx.absent.get(spec.path)
+            print(f"{spec.name or spec.path}: {spec.path} absent, row skipped"
+                  + (f"; run `pipeline run --to {producer}` to add it" if producer else ""), flush=True)
+            continue
+        out.append((spec, resolve_policy_file(path)))
+    if not out:
+        raise FileNotFoundError("distill_eval.policies: every row is optional and absent: "
+                                f"{', '.join(p.path for p in cfg.policies)}; nothing to evaluate")
+    return out
+
+
+def _policy_path(spec: PolicySpec, ctx: StageContext) -> Path | None:
+    """A policy under artifacts/ must be a declared dep or optional dep (the engine hashes it); others are
+    repo-relative. None: an optional row whose path is absent."""
     p = Path(spec.path)
-    if p.is_absolute():
-        return p
     if p.parts[:1] == ("artifacts",):
+        if spec.optional:
+            return ctx.optional_dep(spec.path)
+        if spec.path in ctx.absent:  # an optional dep of pipeline.yaml, read by a row that needs it
+            raise FileNotFoundError(f"distill_eval.policies: {spec.path} is absent (an optional dep); build it with "
+                                    f"`pipeline run --to {ctx.absent[spec.path] or '<its stage>'}` or mark the row "
+                                    "optional: true")
         return ctx.dep(spec.path)
-    return ctx.repo_root / p
+    p = p if p.is_absolute() else ctx.repo_root / p
+    return None if spec.optional and not p.exists() else p
 
 
 def write_report(table: pa.Table, cfg: DistillEvalConfig, out: Path, field: Heightfield) -> None:
