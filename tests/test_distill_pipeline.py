@@ -1,6 +1,7 @@
-"""Teacher -> student -> three-way evaluation through the real pipeline (smoke profile, ~1.5 min on 2 cores):
+"""Teacher -> student -> three-way evaluation through the real pipeline (smoke profile, ~2 min on 2 cores):
 `pipeline run --to distill_eval` trains train@teacher on the height scan, distils the depth student and
-evaluates teacher, student and the directly trained ParkourFormer on one harness."""
+evaluates teacher and student; the directly trained ParkourFormer is an optional dep, so its row is added
+by the next run once train@parkourformer is built."""
 
 from __future__ import annotations
 
@@ -28,9 +29,31 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
                            "--to", "distill_eval"], capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-4000:]
     ran = (proc.stdout + proc.stderr)
-    for stage in ("train@teacher", "train@parkourformer", "distill", "distill_eval"):
+    for stage in ("train@teacher", "distill", "distill_eval"):
         assert f"{stage}: done" in ran, stage
     assert "evaluate: done" not in ran and "deploy: done" not in ran  # not upstream of distill_eval
+    assert "train@parkourformer" not in ran  # an optional dep: not trained for distill_eval
+    direct = "artifacts/train/parkourformer/checkpoints"
+    assert (f"parkourformer (direct): {direct} absent, row skipped; run `pipeline run --to train@parkourformer` "
+            "to add it") in (dst / "artifacts/distill_eval/log.txt").read_text()
+    ev = pq.read_table(dst / "artifacts/distill_eval/eval.parquet").to_pylist()
+    assert {r["model"] for r in ev} == {"teacher (height scan)", "student (distilled)"}
+    lock = json.loads((dst / "pipeline.lock").read_text())["stages"]["distill_eval"]
+    assert lock["optional_deps"][direct] == {"absent": True}
+
+    # once train@parkourformer is built, distill_eval is stale and its next run adds the row
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
+                           "--to", "train@parkourformer"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    status = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "status", "-p", "smoke",
+                             "--json"], capture_output=True, text=True, timeout=300)
+    st = json.loads(status.stdout)["stages"]["distill_eval"]
+    assert st["state"] == "stale"
+    assert f"optional dep {direct} (output of stage train@parkourformer) appeared" in st["reasons"]
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(dst), "run", "-p", "smoke",
+                           "--to", "distill_eval"], capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "ran 1 stage(s): distill_eval" in proc.stderr, proc.stderr[-2000:]
 
     # the teacher read the height scan and rendered no depth
     teacher_cfg = json.loads((dst / "artifacts/train/teacher/train_cfg.json").read_text())
