@@ -1,8 +1,9 @@
 """``pipeline.lock``: what each stage last ran with and produced (JSON, indented).
 
 Per stage: the profile, the resolved params (and the raw layers they came
-from), the hash of each dep, the hash of each code file, the hash and size of
-each output (per file for folders), the duration and the key package versions.
+from), the hash of each dep, the hash of each optional dep or ``{"absent": true}``
+(only for a stage that declares some), the hash of each code file, the hash and
+size of each output (per file for folders), the duration and the key package versions.
 """
 
 from __future__ import annotations
