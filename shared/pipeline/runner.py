@@ -38,7 +38,14 @@ from shared.pipeline import codehash, lock
 from shared.pipeline.activity import Activity, pid_alive
 from shared.pipeline.hashing import LOG_NAME, HashCache
 from shared.pipeline.spec import PipelineSpec, SpecError, params_dict
-from shared.pipeline.status import MISSING, UP_TO_DATE, StageStatus, StatusChecker, optional_record, raw_params
+from shared.pipeline.status import (
+    MISSING,
+    UP_TO_DATE,
+    StageStatus,
+    StatusChecker,
+    optional_record,
+    raw_params,
+)
 
 STATE_DIR = ".pipeline"
 """Engine state beside pipeline.yaml: the run lock and the hash cache (git-ignored)."""

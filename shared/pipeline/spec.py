@@ -546,7 +546,7 @@ def load(path: Path | None = None, *, import_entries: bool = False) -> PipelineS
     for name, st in stages.items():
         for d, i in optional[name]:
             loc = f"{at('stages', st.base, 'optional_deps', str(i))}: stages.{st.base}.optional_deps[{i}]"
-            for j, dep in enumerate(st.deps):
+            for dep in st.deps:
                 a, b = PurePosixPath(d), PurePosixPath(dep)
                 if a == b or b in a.parents or a in b.parents:
                     raise SpecError(f"{loc}: {d!r} is also a dep ({dep!r}); list it in deps or optional_deps, not both")
