@@ -265,7 +265,9 @@ profiles:
       # L_pred is in reference-std units: c2 = 0.001 keeps its actor gradient near the surrogate's
       # (0.01 made it ~10x larger in a probe; both are logged as Loss/grad_norm_*).
       prediction: {loss_coef: 0.001}
-      amp: {hidden_dims: [256, 128], loss_coef: 0.005}
+      # A 20x stronger gradient penalty and a 5x slower discriminator keep the style reward informative
+      # (mean over the 280 iterations 0.069, against 0.035 with w_gp 5 and lr 1e-4: train README).
+      amp: {hidden_dims: [256, 128], loss_coef: 0.005, grad_penalty_coef: 20.0, learning_rate: 2.0e-5}
     # minutes on 2 cores: the rows the cpu run trained on, 4 episodes per cell, each corruption at one
     # strong level besides clean and the training noise
     evaluate:
