@@ -18,6 +18,7 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from shared import policy_obs
+from shared.checkpoints import load_checkpoint
 
 
 class TorchPolicy:
@@ -94,11 +95,8 @@ def build_actor(train_cfg: dict[str, Any], obs: TensorDict, num_actions: int) ->
 
 def load_checkpoint_actor(path: Path, train_cfg: dict[str, Any], obs: TensorDict, num_actions: int) -> torch.nn.Module:
     """The actor of a train checkpoint (``actor_state_dict``), loaded with ``weights_only=True``."""
-    try:
-        ckpt = torch.load(path, weights_only=True, map_location="cpu")
-    except Exception as exc:  # a truncated file or a checkpoint that needs unpickling
-        raise ValueError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {exc})") from None
-    if not isinstance(ckpt, dict) or "actor_state_dict" not in ckpt:
+    ckpt = load_checkpoint(path)
+    if "actor_state_dict" not in ckpt:
         raise ValueError(f"{path}: no actor_state_dict in the checkpoint")
     actor = build_actor(train_cfg, obs, num_actions)
     try:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import torch
 from rsl_rl.runners import DistillationRunner
 
+from shared.checkpoints import load_checkpoint
 from stages.distill_eval.dagger import DAgger
 
 
@@ -31,11 +32,8 @@ class StudentRunner(DistillationRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:
         """A train checkpoint loads as the teacher; a student checkpoint restores everything and the iteration."""
-        try:
-            loaded = torch.load(path, weights_only=True, map_location=map_location or self.device)
-        except Exception as exc:  # a truncated file or a checkpoint that needs unpickling
-            raise ValueError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {exc})") from None
-        if not isinstance(loaded, dict) or not ({"actor_state_dict", "student_state_dict"} & set(loaded)):
+        loaded = load_checkpoint(path, map_location or self.device)
+        if not ({"actor_state_dict", "student_state_dict"} & set(loaded)):
             raise ValueError(f"{path}: neither a train checkpoint (actor_state_dict) nor a student checkpoint")
         if load_cfg is None:
             student = "student_state_dict" in loaded

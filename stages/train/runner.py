@@ -6,8 +6,9 @@ only tensors and plain containers, so they load with ``weights_only=True``.
 
 from __future__ import annotations
 
-import torch
 from rsl_rl.runners import OnPolicyRunner
+
+from shared.checkpoints import load_checkpoint
 
 
 class TrainRunner(OnPolicyRunner):
@@ -25,10 +26,7 @@ class TrainRunner(OnPolicyRunner):
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,
              map_location: str | None = None) -> dict:
         """Restore the algorithm (actor, critic, optimisers, discriminator) and the iteration counter."""
-        try:
-            loaded = torch.load(path, weights_only=True, map_location=map_location or self.device)
-        except Exception as exc:  # a truncated file or a checkpoint that needs unpickling
-            raise ValueError(f"{path}: not a loadable checkpoint ({type(exc).__name__}: {exc})") from None
+        loaded = load_checkpoint(path, map_location or self.device)
         if self.alg.load(loaded, load_cfg, strict):
             # Continue after the saved iteration rather than repeating it.
             self.current_learning_iteration = int(loaded["iter"]) + 1
