@@ -532,6 +532,42 @@ class ParkourEnv(VecEnv):
         self.command[ids] = self._command(commands.goal_command(xy, yaw, goal, self.speed_limit[ids], cc), ids)
 
     # ------------------------------------------------------------------ helpers for tests and tools
+    def replay_reference(self, ref: ReferenceStates, frames: torch.Tensor, origins: torch.Tensor,
+                         command: torch.Tensor, action: torch.Tensor, fresh: torch.Tensor) -> TensorDict:
+        """Kinematic replay (behaviour cloning): set env i to reference frame ``frames[i]``, laid out from its
+        tile spawn where frame ``origins[i]`` would stand, with ``command`` [N, 3] and ``action`` [N, 29] as
+        the action just applied, and observe it as a step would (no physics step, reward or reset).
+        ``fresh`` [N] bool starts a new history, as a reset does."""
+        with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
+            n, dev = self.num_envs, self.device
+            if frames.shape != (n,) or origins.shape != (n,) or command.shape != (n, 3) or action.shape != (
+                    n, self.num_actions) or fresh.shape != (n,):
+                raise ValueError(f"replay_reference: expected frames/origins/fresh [{n}], command [{n}, 3], "
+                                 f"action [{n}, {self.num_actions}]")
+            spawn = self.tiles.spawn[self.tile]
+            turn = spawn[:, 3] - ref.yaw[origins]  # the clip's heading at its origin -> the spawn's heading
+            d = ref.root_xy[frames] - ref.root_xy[origins]
+            c, s = torch.cos(turn), torch.sin(turn)
+            xy = spawn[:, :2] + torch.stack([c * d[:, 0] - s * d[:, 1], s * d[:, 0] + c * d[:, 1]], dim=-1)
+            quat = quat_mul(quat_from_yaw(ref.yaw[frames] + turn), ref.tilt[frames])
+            z = self.hmap.height_at(xy) + ref.height[frames]
+            all_ids = torch.arange(n, device=dev)
+            b = self.backend
+            b.reset(all_ids)
+            qpos, qvel = b.state("qpos"), b.state("qvel")
+            qpos.copy_(torch.cat([xy, z[:, None], quat, ref.joint_pos[frames]], dim=-1).to(qpos.dtype))
+            qvel.copy_(torch.cat([quat_rotate(quat, ref.base_lin_vel[frames]), ref.base_ang_vel[frames],
+                                  ref.joint_vel[frames]], dim=-1).to(qvel.dtype))
+            b.forward(all_ids)
+            self.last_actions = self.actions
+            self.actions = action.to(dev, torch.float32)
+            self.command = command.to(dev, torch.float32)
+            ids = fresh.nonzero(as_tuple=False).flatten()
+            if self.depth_camera is not None and len(ids):
+                self.depth_camera.reset(ids)
+            self._obs = self._observe(self._read_state(), ids)
+            return self._obs
+
     def inject_nan(self, env_id: int) -> None:
         """Corrupt env ``env_id``'s state with a NaN (robustness tests)."""
         self.backend.state("qvel")[env_id, 0] = float("nan")

@@ -4,6 +4,7 @@ placed at the env's spawn point with the spawn's heading."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -64,9 +65,37 @@ class ReferenceStates:
         """[F, 3] base frame."""
         self.base_ang_vel = f(cols["base_ang_vel"])
         """[F, 3] base frame."""
+        self.root_xy = f(cols["root_pos"][:, :2])
+        """[F, 2] root position on the ground plane (m), in the clip's world frame."""
+        self.yaw = f(np.unwrap(yaw))
+        """[F] root heading (rad), unwrapped along the file."""
+        names_in = set(table.column_names)
+        clip = (np.asarray(table.column("clip_index").to_pylist(), dtype=np.int64) if "clip_index" in names_in
+                else np.zeros(len(quat), dtype=np.int64))
+        self.clip = torch.as_tensor(clip, device=device)
+        """[F] clip index of each frame (0 for a file without a clip_index column)."""
+        kinds = {int(c["clip_index"]): str(c.get("kind", c.get("clip", ""))) for c in json.loads(meta.get("clips", "[]"))}
+        self.kind = [kinds.get(int(c), "") for c in clip]
+        """[F] clip kind of each frame ("walk", "stand", ...; "" when the file does not say)."""
+        self.fps = float(meta.get("fps", 50.0))
+        """Frames per second of the file."""
 
     def __len__(self) -> int:
         return int(self.height.shape[0])
+
+    def window_starts(self, length: int, kinds: tuple[str, ...] = ()) -> torch.Tensor:
+        """[W] frames f such that f .. f + length - 1 lie in one clip whose kind is in ``kinds`` (all if empty)."""
+        n = len(self)
+        if length < 1 or length > n:
+            raise ValueError(f"reference window: length must be in [1, {n}], got {length}")
+        same = self.clip[length - 1:] == self.clip[: n - length + 1]
+        ok = same & torch.as_tensor([not kinds or k in kinds for k in self.kind[: n - length + 1]],
+                                    device=self.clip.device)
+        starts = ok.nonzero(as_tuple=False).flatten()
+        if len(starts) == 0:
+            have = sorted(set(self.kind))
+            raise ValueError(f"reference window: no {length}-frame window in clips of kinds {list(kinds)} (have {have})")
+        return starts
 
     def sample(self, n: int, generator: torch.Generator) -> torch.Tensor:
         """[n] random frame indices."""

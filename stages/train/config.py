@@ -15,6 +15,7 @@ from shared.config import require, to_dict
 from shared.g1 import CONTROL_DT
 from shared.sim.config import EnvConfig
 from stages.train.objectives import AmpConfig, PredictionConfig
+from stages.train.warm_start import WarmStartConfig
 
 ACTORS: dict[str, str] = {
     "parkourformer": "shared.models.parkourformer:ParkourFormerActor",
@@ -127,6 +128,7 @@ class TrainConfig:
     prediction: PredictionConfig = field(default_factory=PredictionConfig)
     amp: AmpConfig = field(default_factory=AmpConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
+    warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
 
     def __post_init__(self) -> None:
         require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")

@@ -33,10 +33,12 @@ from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
 from shared.sim.device import resolve_device
+from shared.sim.reference_init import ReferenceStates
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import EvalEnvs, Evaluation
 from stages.train.runner import TrainRunner
+from stages.train.warm_start import warm_start
 
 TERRAIN = "artifacts/terrain_gen/terrain.npz"
 TILES = "artifacts/terrain_gen/tiles.parquet"
@@ -75,6 +77,16 @@ def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: s
     return ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
 
 
+def build_warm_start_env(cfg: TrainConfig, seed: int, device: str) -> ParkourEnv:
+    """The warm start's own replay env: the training env's observations, depth and randomisation on flat
+    ground, ``warm_start.num_envs`` envs, no reference-state init (the replay sets every state)."""
+    env_cfg = to_dict(cfg.env)
+    env_cfg.update(seed=seed, device=device, num_envs=cfg.warm_start.num_envs)
+    env_cfg["terrain"] = {}
+    env_cfg["reference_init"] = {"probability": 0.0}
+    return ParkourEnv(build(EnvConfig, env_cfg, "train.warm_start env"))
+
+
 def run(cfg: TrainConfig, ctx: StageContext) -> None:
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
@@ -108,6 +120,13 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         print(f"train: resumed from {cfg.resume_from} at iteration {resume_it}", flush=True)
     if rank == 0:
         train_cfg["logger"]["first_iteration"] = resume_it
+    warm = {}
+    if cfg.warm_start.enabled and resume_it == 0:
+        ws_env = build_warm_start_env(cfg, seed=cfg.seed + rank, device=device)
+        warm = warm_start(runner.alg.actor, ws_env, ReferenceStates(ctx.dep(MOTIONS), device), cfg.warm_start,
+                          seed=cfg.seed + rank)
+        ws_env.close()
+        print("train: warm start " + ", ".join(f"{k} {v:.4g}" for k, v in warm.items()), flush=True)
     ev = cfg.evaluation
     # The training env's config (its terrain and tiles), with the protocol's overrides, in envs of its own.
     evals = EvalEnvs(env.cfg, tiles, ev.rows, ev.episodes, ev.steps, ev.speed, ev.seed, ev.flat) \
@@ -122,7 +141,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
     if evals is not None:
         evals.close()
     # Written even when the evaluation is off: it is a declared out of the stage.
-    report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, ev.steps)
+    report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, ev.steps) | warm
     ctx.out("evaluation.json").write_text(json.dumps(report, indent=1))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
