@@ -633,7 +633,7 @@ def test_command_curriculum_widens_the_velocity_ranges() -> None:
             assert r[k][0] <= float(v[:, i].min()) and float(v[:, i].max()) <= r[k][1]
     assert float(commands.sample_velocity(2000, cc.ranges(1.0), g, "cpu")[:, 0].min()) < 0  # backwards too
     # in the env: velocity episodes command inside the current ranges, small commands are zeroed
-    env = make_env(16, commands={"velocity_fraction": 1.0, "standing_fraction": 0.0})
+    env = make_env(16, commands={"velocity_fraction": 1.0, "standing_fraction": 0.0, "curriculum_episodes": 32})
     assert env.velocity_mode.all() and env.command_level == 0.0
     lo, hi = cc.initial_lin_vel_x
     moving = env.command.norm(dim=-1) >= cc.stand_threshold
@@ -648,5 +648,10 @@ def test_command_curriculum_widens_the_velocity_ranges() -> None:
     env.episode_length_buf[:] = env.max_episode_length
     env.episode_tracking[:] = 0.9 * env.max_episode_length
     ids = torch.arange(16)
+    # one decision per 32 ending episodes: the 16 short ones above (0.09 each) and 16 good ones average 0.5
+    env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
+    assert env.command_level == 0.0, "the batch with the short episodes averages below the threshold"
+    env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
+    assert env.command_level == 0.0, "16 good episodes alone must not decide"
     env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
     assert env.command_level == pytest.approx(cc.curriculum_step)

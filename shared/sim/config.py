@@ -99,6 +99,9 @@ class CommandConfig:
     curriculum_threshold: float = 0.6
     """Mean linear tracking score exp(-|v_cmd - v|^2/std^2) over the full episode length (a fall scores the
     rest as 0) of the velocity episodes ending in a step, above which the ranges widen."""
+    curriculum_episodes: int = 64
+    """Velocity episodes that must end between two curriculum decisions; their mean tracking decides (so
+    one well-tracked episode ending alone cannot raise the level, and a step widens at most once a batch)."""
     resample_s: tuple[float, float] = (8.0, 12.0)
     """Interval (s) between command (velocity mode) or speed-limit (goal mode) resamples."""
     standing_fraction: float = 0.05
@@ -122,6 +125,7 @@ class CommandConfig:
             require(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
         require(0 < self.curriculum_step <= 1, "curriculum_step", "must be in (0, 1]")
         require(0 < self.curriculum_threshold < 1, "curriculum_threshold", "must be in (0, 1)")
+        require(self.curriculum_episodes >= 1, "curriculum_episodes", "must be >= 1")
         require(self.goal_radius > 0, "goal_radius", f"must be > 0, got {self.goal_radius}")
         require(self.position_gain > 0, "position_gain", f"must be > 0, got {self.position_gain}")
         require(self.stand_threshold >= 0, "stand_threshold", "must be >= 0")

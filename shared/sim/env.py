@@ -162,6 +162,8 @@ class ParkourEnv(VecEnv):
         """[N] bool: this episode follows joystick-like velocity commands (else the tile's goals)."""
         self.command_level = 0.0 if cfg.commands.curriculum else 1.0
         """Command curriculum level in [0, 1] (velocity-mode ranges, ``CommandConfig.ranges``)."""
+        self._curriculum_tracking: list[torch.Tensor] = []
+        """Tracking scores [k] of the velocity episodes ended since the last command-curriculum decision."""
         self.episode_tracking = z()
         """[N] sum over this episode of the linear tracking score (for the command curriculum)."""
         self.goal_index = z(dtype=torch.long)
@@ -428,9 +430,12 @@ class ParkourEnv(VecEnv):
         vel = ids[self.velocity_mode[ids] & ~self.standing[ids]]
         if len(vel):
             # Over the full episode length (as legged_gym's episode sums): a robot that tracks for a
-            # second and falls does not widen the ranges.
-            self.command_level = commands.widen(self.command_level, self.episode_tracking[vel] /
-                                                self.max_episode_length, self.cfg.commands)
+            # second and falls does not widen the ranges. Decided on batches of ending episodes.
+            self._curriculum_tracking.append(self.episode_tracking[vel] / self.max_episode_length)
+            if sum(len(t) for t in self._curriculum_tracking) >= self.cfg.commands.curriculum_episodes:
+                self.command_level = commands.widen(self.command_level, torch.cat(self._curriculum_tracking),
+                                                    self.cfg.commands)
+                self._curriculum_tracking = []
         values = self.metrics.finish(ids, type_id, self.level[ids], success)
         means = torch.stack([values[k].mean() for k in METRICS]).tolist()
         log |= {f"/metrics/{k}": m for k, m in zip(METRICS, means, strict=True)}
@@ -560,8 +565,8 @@ class ParkourEnv(VecEnv):
                                   ref.joint_vel[frames]], dim=-1).to(qvel.dtype))
             b.forward(all_ids)
             self.last_actions = self.actions
-            self.actions = action.to(dev, torch.float32)
-            self.command = command.to(dev, torch.float32)
+            self.actions = action.to(dev, torch.float32).clone()  # the env updates its buffers in place
+            self.command = command.to(dev, torch.float32).clone()
             ids = fresh.nonzero(as_tuple=False).flatten()
             if self.depth_camera is not None and len(ids):
                 self.depth_camera.reset(ids)
