@@ -132,3 +132,15 @@ def test_onnx_export_is_not_switchable() -> None:
     """policy.onnx is a declared out, so there is no switch that would make the stage fail."""
     with pytest.raises(ConfigError, match="export_onnx"):
         build(TrainConfig, {"export_onnx": False}, "train")
+
+
+def test_warm_start_runs_before_ppo_and_reports(repo: Path) -> None:
+    key = "train@parkourformer.warm_start"
+    proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
+                           "train@parkourformer", "-s", f"{key}.enabled=true", "-s", f"{key}.steps=4",
+                           "-s", f"{key}.num_envs=4"], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    log = (repo / "artifacts/train/parkourformer/log.txt").read_text()
+    assert log.index("train: warm start") < log.index("Learning iteration")
+    report = json.loads((repo / "artifacts/train/parkourformer/evaluation.json").read_text())
+    assert report["warm_start_samples"] == 16.0 and math.isfinite(report["warm_start_action_mse_last"])
