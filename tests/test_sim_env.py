@@ -218,6 +218,7 @@ def test_sign_of_every_reward_term() -> None:
     single = torch.tensor([[True, False]]).repeat(n, 1)
     on = {  # a state (and extras) in which each term is active
         "track_lin_vel": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.5, 0, 0)), extra),
+        "velocity_progress": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.3, 0, 0)), extra),
         "track_ang_vel": (_state(), extra),
         "alive": (_state(), extra),
         "termination": (_state(), fell),
@@ -237,8 +238,8 @@ def test_sign_of_every_reward_term() -> None:
         "joint_deviation_waist": (_state(joint_pos_rel=dev(WAIST_JOINTS)), extra),
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
-    cfg = RewardConfig(alive=1.0)  # off by default; its sign is still tested
-    positive = {"track_lin_vel", "track_ang_vel", "alive", "feet_air_time"}
+    cfg = RewardConfig(alive=1.0, velocity_progress=1.0)  # off by default; their signs are still tested
+    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
     for name, (s, x) in on.items():
         _, parts = rewards.compute(s, cfg, x, 0.02)
@@ -258,6 +259,11 @@ def test_sign_of_every_reward_term() -> None:
     assert (air(0.1) > 0).all() and torch.allclose(air(0.9), air(cfg.air_time_threshold))
     assert (air(0.3, moving=torch.zeros(n, dtype=torch.bool)) == 0).all()
     assert (rewards.compute(_state(foot_mode_time=torch.full((n, 2), 0.3)), cfg, extra, 0.02)[1]["feet_air_time"] == 0).all()
+    # progress: linear in the speed along the command up to it, negative against it, 0 for slow commands
+    prog = lambda c, v: float(rewards.velocity_progress(torch.tensor([c]), torch.tensor([v]), 0.2))  # noqa: E731
+    assert prog([0.5, 0.0], [0.3, 0.0]) == pytest.approx(0.6) and prog([0.5, 0.0], [0.9, 0.0]) == pytest.approx(1.0)
+    assert prog([0.0, 0.5], [0.4, 0.25]) == pytest.approx(0.5) and prog([0.5, 0.0], [-0.2, 0.0]) == pytest.approx(-0.4)
+    assert prog([0.1, 0.0], [0.1, 0.0]) == 0.0
     # the alive bonus is gone for a dead env; the termination penalty only for it
     assert (rewards.compute(_state(), cfg, fell, 0.02)[1]["alive"] == 0).all()
     assert (rewards.compute(_state(), cfg, extra, 0.02)[1]["termination"] == 0).all()

@@ -153,6 +153,9 @@ class RewardConfig:
 
     track_lin_vel: float = 2.0
     """exp(-|v_cmd_xy - v_xy|^2 / std^2)."""
+    velocity_progress: float = 0.0
+    """min(v . c_hat, |c|) / |c|: speed along the command, linear up to the commanded speed (Extreme
+    Parkour's goal-velocity term). Unlike the exp kernel it pays for the first 0.1 m/s out of a stand."""
     track_ang_vel: float = 0.5
     """exp(-(w_cmd_z - w_z)^2 / std^2)."""
     alive: float = 0.0
@@ -192,6 +195,8 @@ class RewardConfig:
     """|q - q_default|_1 of the shoulder, elbow and wrist joints (light: the style reward swings them)."""
     tracking_std: float = 0.5
     """std of both exp tracking kernels."""
+    progress_min_speed: float = 0.2
+    """Commands slower than this (m/s) get no velocity_progress (the ratio is ill-conditioned near 0)."""
     air_time_threshold: float = 0.4
     """Cap (s) of the biped air-time term (a normal G1 swing lasts 0.3-0.4 s)."""
     base_height_target: float | None = None
@@ -200,12 +205,13 @@ class RewardConfig:
     def __post_init__(self) -> None:
         require(self.tracking_std > 0, "tracking_std", f"must be > 0, got {self.tracking_std}")
         require(self.air_time_threshold > 0, "air_time_threshold", "must be > 0")
+        require(self.progress_min_speed > 0, "progress_min_speed", "must be > 0")
         require(self.base_height_target is None or self.base_height_target > 0, "base_height_target", "must be > 0")
 
     def weights(self) -> dict[str, float]:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
-            "track_lin_vel", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_slide",
+            "track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
             "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",
             "joint_deviation_arms")}

@@ -33,6 +33,14 @@ def track_lin_vel(cmd_xy: torch.Tensor, vel_xy: torch.Tensor, std: float) -> tor
     return torch.exp(-((cmd_xy - vel_xy) ** 2).sum(-1) / std**2)
 
 
+def velocity_progress(cmd_xy: torch.Tensor, vel_xy: torch.Tensor, min_speed: float) -> torch.Tensor:
+    """min(v . c_hat, |c|) / |c| of the base xy velocity, for commands of at least ``min_speed``; else 0."""
+    speed = cmd_xy.norm(dim=-1)
+    along = (vel_xy * cmd_xy).sum(-1) / speed.clamp_min(1e-6)
+    return torch.where(speed >= min_speed, torch.minimum(along, speed) / speed.clamp_min(1e-6),
+                       torch.zeros_like(speed))
+
+
 def track_ang_vel(cmd_wz: torch.Tensor, wz: torch.Tensor, std: float) -> torch.Tensor:
     """exp(-(cmd - w_z)^2 / std^2) of the base yaw rate."""
     return torch.exp(-((cmd_wz - wz) ** 2) / std**2)
@@ -120,6 +128,8 @@ RewardTerm = Callable[[MdpState, RewardConfig, dict], torch.Tensor]
 
 TERMS: dict[str, RewardTerm] = {
     "track_lin_vel": lambda s, c, x: track_lin_vel(s.command[:, :2], s.base_lin_vel[:, :2], c.tracking_std),
+    "velocity_progress": lambda s, c, x: velocity_progress(s.command[:, :2], s.base_lin_vel[:, :2],
+                                                           c.progress_min_speed),
     "track_ang_vel": lambda s, c, x: track_ang_vel(s.command[:, 2], s.base_ang_vel[:, 2], c.tracking_std),
     "alive": lambda s, c, x: alive(x["terminated"]),
     "termination": lambda s, c, x: termination(x["terminated"]),
