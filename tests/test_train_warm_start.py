@@ -16,8 +16,8 @@ from shared.config import ConfigError, build
 from shared.g1 import DEFAULT_JOINT_POS
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.reference_init import ReferenceStates
-from stages.train.config import TrainConfig
-from stages.train.warm_start import ReferenceReplay, WarmStartConfig, clip_commands, expert_action, warm_start
+from stages.train.config import TrainConfig, WarmStartConfig
+from stages.train.warm_start import ReferenceReplay, clip_commands, expert_action, warm_start
 
 QUIET = {"randomization": {k: False for k in ("friction", "base_mass", "base_com", "pd_gains", "joint_offsets",
                                               "pushes", "actuator_delay")} | {"reset_joint_pos": 0.0,

@@ -15,45 +15,16 @@ instead of discovering a gait from noise.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from shared import amp_state
-from shared.config import require
 from shared.sim import ParkourEnv
 from shared.sim.commands import zero_small
 from shared.sim.reference_init import ReferenceStates
 from shared.sim.rotations import quat_rotate_inverse
-
-
-@dataclass
-class WarmStartConfig:
-    """Behaviour cloning of the actor on the reference clips before PPO (off by default)."""
-
-    enabled: bool = False
-    """Run the warm start before the first PPO iteration (not on resume)."""
-    kinds: tuple[str, ...] = ("stand", "walk", "walk_turn")
-    """Clip kinds to imitate (motions.parquet ``clips[].kind``): the flat-ground ones."""
-    num_envs: int = 128
-    """Envs of the replay (samples per gradient step)."""
-    steps: int = 800
-    """Replay steps, one gradient step each."""
-    window_s: float = 2.0
-    """Each env replays this long from a random clip frame, then jumps to another."""
-    command_window_s: float = 1.0
-    """The command of a frame is the clip's base velocity averaged over this window around it."""
-    learning_rate: float = 5e-4
-    """Adam step size of the warm start (its own optimiser; PPO's starts fresh)."""
-    prediction_coef: float = 1.0
-    """Weight of the prediction-head loss (models with a prediction head)."""
-
-    def __post_init__(self) -> None:
-        require(self.num_envs >= 1 and self.steps >= 1, "num_envs", "num_envs and steps must be >= 1")
-        require(self.window_s > 0 and self.command_window_s > 0, "window_s", "windows must be > 0 s")
-        require(self.learning_rate > 0, "learning_rate", "must be > 0")
-        require(self.prediction_coef >= 0, "prediction_coef", "must be >= 0")
+from stages.train.config import WarmStartConfig
 
 
 def clip_commands(ref: ReferenceStates, window: int) -> torch.Tensor:
