@@ -194,7 +194,7 @@ def _state(n: int = 3, **over) -> MdpState:
                 joint_pos_rel=z(29), joint_pos_obs_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29),
                 action=z(29), last_action=z(29), command=z(3), foot_contact=torch.ones(n, 2, dtype=torch.bool),
                 foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_mode_time=z(2),
-                foot_vel_xy=z(2, 2), contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
+                foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
                 moving=torch.ones(n, dtype=torch.bool))
     return MdpState(**(base | over))
 
@@ -223,6 +223,7 @@ def test_sign_of_every_reward_term() -> None:
         "alive": (_state(), extra),
         "termination": (_state(), fell),
         "feet_air_time": (_state(foot_contact=single, foot_mode_time=torch.full((n, 2), 0.3)), extra),
+        "feet_clearance": (_state(foot_height=rows(0.09, 0.04)), extra),
         "feet_slide": (_state(foot_vel_xy=torch.ones(n, 2, 2)), extra),
         "flat_orientation": (_state(projected_gravity=rows(0.3, 0, -0.95)), extra),
         "lin_vel_z": (_state(base_lin_vel=rows(0, 0, 0.5)), extra),
@@ -238,8 +239,8 @@ def test_sign_of_every_reward_term() -> None:
         "joint_deviation_waist": (_state(joint_pos_rel=dev(WAIST_JOINTS)), extra),
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
-    cfg = RewardConfig(alive=1.0, velocity_progress=1.0)  # off by default; their signs are still tested
-    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time"}
+    cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0)  # off by default; signs still tested
+    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time", "feet_clearance"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
     for name, (s, x) in on.items():
         _, parts = rewards.compute(s, cfg, x, 0.02)
@@ -259,6 +260,11 @@ def test_sign_of_every_reward_term() -> None:
     assert (air(0.1) > 0).all() and torch.allclose(air(0.9), air(cfg.air_time_threshold))
     assert (air(0.3, moving=torch.zeros(n, dtype=torch.bool)) == 0).all()
     assert (rewards.compute(_state(foot_mode_time=torch.full((n, 2), 0.3)), cfg, extra, 0.02)[1]["feet_air_time"] == 0).all()
+    # clearance: the height difference either way, capped, nothing with both feet level or when told to stand
+    clear = lambda h, **k: rewards.compute(_state(foot_height=rows(*h), **k), cfg, extra, 0.02)[1]["feet_clearance"]  # noqa: E731
+    assert torch.allclose(clear((0.04, 0.09)), clear((0.09, 0.04))) and torch.allclose(clear((0.04, 0.09)), torch.tensor(0.05 * 0.02))
+    assert torch.allclose(clear((0.04, 0.5)), clear((0.0, cfg.clearance_cap))) and (clear((0.04, 0.04)) == 0).all()
+    assert (clear((0.04, 0.09), moving=torch.zeros(n, dtype=torch.bool)) == 0).all()
     # progress: linear in the speed along the command up to it, negative against it, 0 for slow commands
     prog = lambda c, v: float(rewards.velocity_progress(torch.tensor([c]), torch.tensor([v]), 0.2))  # noqa: E731
     assert prog([0.5, 0.0], [0.3, 0.0]) == pytest.approx(0.6) and prog([0.5, 0.0], [0.9, 0.0]) == pytest.approx(1.0)
@@ -661,3 +667,21 @@ def test_command_curriculum_widens_the_velocity_ranges() -> None:
     assert env.command_level == 0.0, "16 good episodes alone must not decide"
     env._episode_log(ids, torch.zeros(16, dtype=torch.bool), torch.ones(16, dtype=torch.bool))
     assert env.command_level == pytest.approx(cc.curriculum_step)
+
+
+def test_foot_height_is_measured_above_the_terrain_and_tells_a_lifted_foot() -> None:
+    """MdpState.foot_height (feet_clearance reads it): both feet level and low in the stance, and the
+    left one higher once its hip and knee flex."""
+    env = make_env(2)
+    obs = env.get_observations()
+    for _ in range(25):
+        obs, *_ = env.step(_balance_actions(obs["policy"], env.action_scale))
+    h = env.last_state.foot_height
+    assert ((h > 0.0) & (h < 0.1)).all(), h
+    assert float((h[:, 0] - h[:, 1]).abs().max()) < 0.01, h
+    lift = torch.zeros(2, 29)
+    lift[:, JOINT_INDEX["left_hip_pitch_joint"]], lift[:, JOINT_INDEX["left_knee_joint"]] = -0.8, 1.2
+    for _ in range(10):
+        obs, *_ = env.step(_balance_actions(obs["policy"], env.action_scale) + lift / env.action_scale)
+    h = env.last_state.foot_height
+    assert (h[:, 0] - h[:, 1] > 0.03).all(), h

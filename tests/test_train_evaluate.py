@@ -85,6 +85,30 @@ def test_falling_standing_and_carried_policies_are_told_apart() -> None:
     assert again == carried
 
 
+class LiftLeft(BalancePolicy):
+    """The stance controller with the left hip and knee flexed: the left foot leaves the ground."""
+
+    def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
+        from shared.g1 import JOINT_INDEX
+
+        off = torch.zeros(29)
+        off[JOINT_INDEX["left_hip_pitch_joint"]], off[JOINT_INDEX["left_knee_joint"]] = -0.8, 1.2
+        return super().forward(obs, stochastic_output) + off / self.action_scale
+
+
+def test_single_stance_tells_a_lifted_foot_from_standing() -> None:
+    """single_stance is the share of alive steps on one foot: 0 for the two-footed stance, most of the
+    episode with a foot held up (it tips over within a second, but on one foot)."""
+    ev = flat_evals()
+    env = ev.parts[0][0]
+    standing = ev.evaluate(BalancePolicy(env.action_scale), stochastic=False).types["flat"]
+    assert standing.single_stance == 0.0 and standing.survival == 1.0
+    lifted = ev.evaluate(LiftLeft(env.action_scale), stochastic=False).types["flat"]
+    assert lifted.single_stance > 0.6, lifted
+    assert lifted.episode_length_steps < 120
+    assert 0.0 <= lifted.single_stance <= 1.0
+
+
 def test_evaluation_never_touches_the_training_env() -> None:
     train = make_env(4, curriculum={"max_init_level": 1}, terrain={"flat_rows": 2, "flat_cols": 2})
     for _ in range(5):

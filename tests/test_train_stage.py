@@ -47,7 +47,8 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     assert metrics["iteration"].to_pylist() == [0, 1]
     for col in ("Loss/surrogate", "Loss/value", "Loss/prediction", "Loss/amp", "Loss/disc_reference",
                 "Train/mean_episode_length", "reward/track_lin_vel", "reward/termination", "curriculum/mean_level",
-                "curriculum/command_level", "metrics/tracking_vel", "Loss/disc_accuracy", "Loss/style_reward",
+                "curriculum/command_level", "metrics/tracking_vel", "metrics/single_stance", "Loss/disc_accuracy",
+                "Loss/style_reward",
                 "Loss/grad_norm_surrogate", "Loss/grad_norm_prediction"):
         assert col in metrics.column_names, col
     losses = [c for c in metrics.column_names if c.startswith("Loss/")]
@@ -71,9 +72,9 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     aliases = {"rough_ground": "rough", "climb_slope": "slope"}
     types = {aliases.get(t, t) for t in tiles["type"].to_pylist()} | {"flat", "all"}
     for t in types:  # flat fields: mean action plain, sampled actions with _sampled
-        for metric in ("survival", "speed_ratio", "yaw_rate_error", "tracking", "distance"):
+        for metric in ("survival", "speed_ratio", "yaw_rate_error", "tracking", "distance", "single_stance"):
             assert math.isfinite(report[f"{metric}_{t}"]) and math.isfinite(report[f"{metric}_{t}_sampled"]), (metric, t)
-        assert 0 <= report[f"survival_{t}"] <= 1
+        assert 0 <= report[f"survival_{t}"] <= 1 and 0 <= report[f"single_stance_{t}"] <= 1
     for mode in ("deterministic", "stochastic"):
         before, after = report[mode]["before"], report[mode]["after"]
         assert set(before) == set(after) and "flat" in after

@@ -165,6 +165,10 @@ class RewardConfig:
     feet_air_time: float = 0.5
     """Biped air time, positive only: in single stance, the shorter of the feet's current air or
     contact times, capped at the threshold, while a move is commanded."""
+    feet_clearance: float = 0.0
+    """|h_left - h_right|, the feet's height difference above the terrain, capped at ``clearance_cap``, while
+    a move is commanded. Unlike air time it pays from the first centimetre a foot lifts (a swing that has
+    not yet left the ground, or a lunge on both feet, earns 0 air time but not 0 here)."""
     feet_slide: float = -0.1
     """sum of foot xy speed while in contact."""
     flat_orientation: float = -1.0
@@ -197,6 +201,8 @@ class RewardConfig:
     """std of both exp tracking kernels."""
     progress_min_speed: float = 0.2
     """Commands slower than this (m/s) get no velocity_progress (the ratio is ill-conditioned near 0)."""
+    clearance_cap: float = 0.1
+    """Cap (m) of the feet_clearance term (about a G1 swing's foot lift)."""
     air_time_threshold: float = 0.4
     """Cap (s) of the biped air-time term (a normal G1 swing lasts 0.3-0.4 s)."""
     base_height_target: float | None = None
@@ -205,13 +211,15 @@ class RewardConfig:
     def __post_init__(self) -> None:
         require(self.tracking_std > 0, "tracking_std", f"must be > 0, got {self.tracking_std}")
         require(self.air_time_threshold > 0, "air_time_threshold", "must be > 0")
+        require(self.clearance_cap > 0, "clearance_cap", "must be > 0")
         require(self.progress_min_speed > 0, "progress_min_speed", "must be > 0")
         require(self.base_height_target is None or self.base_height_target > 0, "base_height_target", "must be > 0")
 
     def weights(self) -> dict[str, float]:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
-            "track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_slide",
+            "track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_clearance",
+            "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
             "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",
             "joint_deviation_arms")}

@@ -224,7 +224,8 @@ class ParkourEnv(VecEnv):
         b = self.backend
         qpos = torch.nan_to_num(b.state("qpos").float())
         qvel = torch.nan_to_num(b.state("qvel").float())
-        foot_xy = b.derived("xpos")[:, self.foot_ids, :2].float()
+        foot_pos = b.derived("xpos")[:, self.foot_ids].float()  # [N, 2, 3]
+        foot_xy = foot_pos[..., :2]
         force = b.derived("cfrc_ext")[..., 3:].float().norm(dim=-1)  # [N, nbody]
         quat = qpos[:, 3:7]
         down = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(len(quat), 3)
@@ -241,7 +242,9 @@ class ParkourEnv(VecEnv):
             foot_first_contact=torch.zeros(len(q), 2, dtype=torch.bool, device=self.device),
             foot_air_time=torch.zeros(len(q), 2, device=self.device),
             foot_mode_time=torch.zeros(len(q), 2, device=self.device),
-            foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt, contact_force=torch.nan_to_num(force),
+            foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt,
+            foot_height=torch.nan_to_num(foot_pos[..., 2] - self.hmap.height_at(foot_xy)),
+            contact_force=torch.nan_to_num(force),
             terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing,
             moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)
 
@@ -329,7 +332,7 @@ class ParkourEnv(VecEnv):
         goal_xy = goals[torch.arange(n, device=dev), self.goal_index, :2]
         near = (goal_xy - base_xy).norm(dim=-1) < cfg.commands.goal_radius
         track = rewards.track_lin_vel(s.command[:, :2], s.base_lin_vel[:, :2], cfg.rewards.tracking_std)
-        self.metrics.accumulate(near, track, (base_xy - self.prev_base_xy).norm(dim=-1))
+        self.metrics.accumulate(near, track, (base_xy - self.prev_base_xy).norm(dim=-1), s.foot_contact.sum(-1) == 1)
         self.episode_tracking += track
         self.commanded_distance += s.command[:, :2].norm(dim=-1) * self.dt
         self.prev_base_xy = base_xy

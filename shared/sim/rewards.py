@@ -64,6 +64,11 @@ def feet_air_time(foot_contact: torch.Tensor, mode_time: torch.Tensor, moving: t
     return t.clamp(max=threshold) * (single & moving).float()
 
 
+def feet_clearance(foot_height: torch.Tensor, moving: torch.Tensor, cap: float) -> torch.Tensor:
+    """The feet's height difference above the terrain (capped), while moving; >= 0."""
+    return (foot_height[:, 0] - foot_height[:, 1]).abs().clamp(max=cap) * moving.float()
+
+
 def feet_slide(contact: torch.Tensor, foot_vel_xy: torch.Tensor) -> torch.Tensor:
     """Sum over feet in contact of their horizontal speed (penalised)."""
     return (foot_vel_xy.norm(dim=-1) * contact.float()).sum(-1)
@@ -134,6 +139,7 @@ TERMS: dict[str, RewardTerm] = {
     "alive": lambda s, c, x: alive(x["terminated"]),
     "termination": lambda s, c, x: termination(x["terminated"]),
     "feet_air_time": lambda s, c, x: feet_air_time(s.foot_contact, s.foot_mode_time, s.moving, c.air_time_threshold),
+    "feet_clearance": lambda s, c, x: feet_clearance(s.foot_height, s.moving, c.clearance_cap),
     "feet_slide": lambda s, c, x: feet_slide(s.foot_contact, s.foot_vel_xy),
     "flat_orientation": lambda s, c, x: flat_orientation(s.projected_gravity),
     "lin_vel_z": lambda s, c, x: lin_vel_z(s.base_lin_vel),

@@ -49,6 +49,8 @@ class MdpState:
     """[N, 2] how long (s) each foot has been in its current mode: in contact, or in the air."""
     foot_vel_xy: torch.Tensor
     """[N, 2, 2] foot horizontal velocity (world)."""
+    foot_height: torch.Tensor
+    """[N, 2] height (m) of each foot's frame above the terrain under it."""
     contact_force: torch.Tensor
     """[N, B] contact force magnitude (N) on each body of the model."""
     terrain_height: torch.Tensor

@@ -13,7 +13,8 @@ import pyarrow as pa  # noqa: E402
 PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("mean reward", ("Train/mean_reward",)),
     ("mean episode length (steps)", ("Train/mean_episode_length",)),
-    ("velocity tracking", ("metrics/tracking_vel", "reward/track_lin_vel", "reward/track_ang_vel")),
+    ("velocity tracking, single stance", ("metrics/tracking_vel", "reward/track_lin_vel", "reward/track_ang_vel",
+                                          "metrics/single_stance")),
     ("L_pred", ("Loss/prediction",)),
     ("actor gradient norm", ("Loss/grad_norm_surrogate", "Loss/grad_norm_prediction")),
     ("discriminator output", ("Loss/disc_reference", "Loss/disc_policy")),

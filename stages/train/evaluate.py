@@ -43,6 +43,8 @@ class TypeResult:
     tracking: float
     distance: float
     episode_length_steps: float
+    single_stance: float
+    """Share of the alive steps with exactly one foot down: ~0.3-0.4 for a walk, ~0 standing or lunging."""
 
 
 @dataclass
@@ -135,7 +137,7 @@ def _aggregate(recs: list[dict[str, float]]) -> TypeResult:
 
     return TypeResult(episodes=len(recs), survival=mean("survived"), speed_ratio=mean("speed_ratio"),
                       yaw_rate_error=mean("yaw_rate_error"), tracking=mean("tracking"), distance=mean("distance"),
-                      episode_length_steps=mean("steps"))
+                      episode_length_steps=mean("steps"), single_stance=mean("single_stance"))
 
 
 def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: bool) -> list[dict[str, float]]:
@@ -143,7 +145,7 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
     obs = env.reset()
     n, dev = env.num_envs, env.device
     running = torch.ones(n, dtype=torch.bool, device=dev)
-    survived, along, yaw_err, track, path = (torch.zeros(n, device=dev) for _ in range(5))
+    survived, along, yaw_err, track, path, single = (torch.zeros(n, device=dev) for _ in range(6))
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
     cmd = obs["policy"].view(n, pobs.HISTORY, pobs.OBS_DIM)[:, -1, pobs.SLICES["velocity_command"]].clone()
     cmd = cmd / pobs.SCALES["velocity_command"]
@@ -160,6 +162,7 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
         along += torch.where(alive, (v * cmd[:, :2]).sum(-1) / speed, torch.zeros_like(along))
         yaw_err += torch.where(alive, (s.base_ang_vel[:, 2] - cmd[:, 2]).abs(), torch.zeros_like(yaw_err))
         track += torch.where(running, extras["tracking_vel"], torch.zeros_like(track))
+        single += (alive & (s.foot_contact.sum(-1) == 1)).float()
         xy = s.base_pos[:, :2]
         path += torch.where(alive, (xy - prev_xy).norm(dim=-1), torch.zeros_like(path))
         prev_xy = xy.clone()
@@ -171,4 +174,5 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
     alive_steps = survived.clamp(min=1)
     return [{"survived": float(~fell[i]), "speed_ratio": float(along[i] / alive_steps[i] / speed[i]),
              "yaw_rate_error": float(yaw_err[i] / alive_steps[i]), "tracking": float(track[i] / alive_steps[i]),
-             "distance": float(path[i]), "steps": float(survived[i])} for i in range(n)]
+             "distance": float(path[i]), "steps": float(survived[i]),
+             "single_stance": float(single[i] / alive_steps[i])} for i in range(n)]
