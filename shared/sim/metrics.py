@@ -5,7 +5,7 @@
 - tracking-velocity score: mean over the episode of exp(-|v_cmd_xy - v_xy|^2 / std^2);
 - distance: path length (m) of the base in the xy plane;
 - single_stance: share of the episode's steps with exactly one foot on the ground. A walking gait
-  spends ~30-40% of its time there; a robot that stands, shuffles or lunges forward on both feet ~0.
+  spends most of its time there (~0.6-0.8: each foot swings ~40% of a cycle); a robot that stands, shuffles or lunges forward on both feet ~0.
 """
 
 from __future__ import annotations

@@ -44,7 +44,8 @@ class TypeResult:
     distance: float
     episode_length_steps: float
     single_stance: float
-    """Share of the alive steps with exactly one foot down: ~0.3-0.4 for a walk, ~0 standing or lunging."""
+    """Share of the alive steps with exactly one foot down: ~0.6-0.8 for a walk (each foot swings
+    ~40% of a gait cycle), ~0 standing or lunging on both feet."""
 
 
 @dataclass
