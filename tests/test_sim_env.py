@@ -144,6 +144,13 @@ def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor) -> torch.Ten
     return offset / action_scale
 
 
+def _lift_left_actions(action_scale: torch.Tensor) -> torch.Tensor:
+    """[29] actions that flex the left hip and knee (added to the stance controller: the left foot lifts)."""
+    off = torch.zeros(29)
+    off[JOINT_INDEX["left_hip_pitch_joint"]], off[JOINT_INDEX["left_knee_joint"]] = -0.8, 1.2
+    return off / action_scale
+
+
 def test_balance_feedback_from_policy_obs_stands_5s() -> None:
     """The zero-action fall above is caught by feedback computed from obs["policy"] alone and sent
     through env.step: this checks the action pipeline (delta x scale around the default pose), the
@@ -679,9 +686,7 @@ def test_foot_height_is_measured_above_the_terrain_and_tells_a_lifted_foot() -> 
     h = env.last_state.foot_height
     assert ((h > 0.0) & (h < 0.1)).all(), h
     assert float((h[:, 0] - h[:, 1]).abs().max()) < 0.01, h
-    lift = torch.zeros(2, 29)
-    lift[:, JOINT_INDEX["left_hip_pitch_joint"]], lift[:, JOINT_INDEX["left_knee_joint"]] = -0.8, 1.2
     for _ in range(10):
-        obs, *_ = env.step(_balance_actions(obs["policy"], env.action_scale) + lift / env.action_scale)
+        obs, *_ = env.step(_balance_actions(obs["policy"], env.action_scale) + _lift_left_actions(env.action_scale))
     h = env.last_state.foot_height
     assert (h[:, 0] - h[:, 1] > 0.03).all(), h

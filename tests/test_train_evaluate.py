@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import torch
-from test_sim_env import QUIET, _balance_actions, make_env
+from test_sim_env import QUIET, _balance_actions, _lift_left_actions, make_env
 
 from shared.config import build
 from shared.sim import EnvConfig
@@ -89,11 +89,7 @@ class LiftLeft(BalancePolicy):
     """The stance controller with the left hip and knee flexed: the left foot leaves the ground."""
 
     def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
-        from shared.g1 import JOINT_INDEX
-
-        off = torch.zeros(29)
-        off[JOINT_INDEX["left_hip_pitch_joint"]], off[JOINT_INDEX["left_knee_joint"]] = -0.8, 1.2
-        return super().forward(obs, stochastic_output) + off / self.action_scale
+        return super().forward(obs, stochastic_output) + _lift_left_actions(self.action_scale)
 
 
 def test_single_stance_tells_a_lifted_foot_from_standing() -> None:

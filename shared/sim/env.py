@@ -227,6 +227,8 @@ class ParkourEnv(VecEnv):
         foot_pos = b.derived("xpos")[:, self.foot_ids].float()  # [N, 2, 3]
         foot_xy = foot_pos[..., :2]
         force = b.derived("cfrc_ext")[..., 3:].float().norm(dim=-1)  # [N, nbody]
+        # terrain under the pelvis and both feet in one bilinear lookup: [N, 3]
+        ground = self.hmap.height_at(torch.cat([qpos[:, None, :2], foot_xy], dim=1))
         quat = qpos[:, 3:7]
         down = torch.tensor([0.0, 0.0, -1.0], device=self.device).expand(len(quat), 3)
         q = qpos[:, 7:]
@@ -243,9 +245,9 @@ class ParkourEnv(VecEnv):
             foot_air_time=torch.zeros(len(q), 2, device=self.device),
             foot_mode_time=torch.zeros(len(q), 2, device=self.device),
             foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt,
-            foot_height=torch.nan_to_num(foot_pos[..., 2] - self.hmap.height_at(foot_xy)),
+            foot_height=torch.nan_to_num(foot_pos[..., 2] - ground[:, 1:]),
             contact_force=torch.nan_to_num(force),
-            terrain_height=self.hmap.height_at(qpos[:, :2]), standing=self.standing,
+            terrain_height=ground[:, 0], standing=self.standing,
             moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)
 
     def _foot_xy(self) -> torch.Tensor:
