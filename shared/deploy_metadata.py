@@ -29,7 +29,10 @@ def deploy_metadata(actor: str, depth: DepthConfig, env: ParkourEnv) -> dict:
         "kp": a.kp.tolist(), "kd": a.kd.tolist(), "effort_limit": a.effort_limit.tolist(),
         "action_scale": a.action_scale.tolist(), "default_joint_pos": g1.DEFAULT_JOINT_POS.tolist(),
         "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
-        "policy_obs_layout": [list(x) for x in policy_obs.LAYOUT], "policy_obs_scales": policy_obs.SCALES,
+        "policy_obs_layout": [list(x) for x in policy_obs.layout(env.gait_clock)],
+        "policy_obs_scales": {k: policy_obs.SCALES[k] for k, _ in policy_obs.layout(env.gait_clock)},
+        "gait": {"clock": env.gait_clock, "period_s": env.cfg.gait.period_s,
+                 "stance_fraction": env.cfg.gait.stance_fraction},
         "history_frames": policy_obs.HISTORY, "actor": actor,
         "depth": {"enabled": depth.enabled, "shape": [1, 18, 32], "near": depth.near, "far": depth.far},
     }

@@ -17,7 +17,7 @@ import torch
 from shared import g1, policy_obs
 
 
-def g1_metadata(order: list[str] | None = None) -> dict:
+def g1_metadata(order: list[str] | None = None, gait_clock: bool = False) -> dict:
     """train's ``deploy_metadata`` fields, with every joint array in ``order`` (default: SDK order)."""
     order = list(order or g1.JOINT_NAMES)
     idx = [g1.JOINT_INDEX[n] for n in order]
@@ -25,7 +25,8 @@ def g1_metadata(order: list[str] | None = None) -> dict:
     return {"joint_names": order, "kp": a.kp[idx].tolist(), "kd": a.kd[idx].tolist(),
             "effort_limit": a.effort_limit[idx].tolist(), "action_scale": a.action_scale[idx].tolist(),
             "default_joint_pos": g1.DEFAULT_JOINT_POS[idx].tolist(), "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
-            "policy_obs_layout": [list(x) for x in policy_obs.LAYOUT], "policy_obs_scales": policy_obs.SCALES,
+            "policy_obs_layout": [list(x) for x in policy_obs.layout(gait_clock)], "policy_obs_scales": policy_obs.SCALES,
+            "gait": {"clock": gait_clock, "period_s": 0.8, "stance_fraction": 0.55},
             "history_frames": policy_obs.HISTORY, "actor": "test",
             "command_envelope": {"lin_vel_x": [-0.5, 1.0], "lin_vel_y": [-0.3, 0.3], "yaw_rate": [-1.0, 1.0]}}
 
@@ -61,8 +62,10 @@ def stand_weights(order: list[str]) -> tuple[np.ndarray, np.ndarray]:
     return w / scale[:, None], np.zeros(n)
 
 
-def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: list[str] | None = None) -> Path:
-    """Write a test policy (dynamic batch, opset 18, train's metadata) to ``path``."""
+def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: list[str] | None = None,
+                  gait_clock: bool = False) -> Path:
+    """Write a test policy (dynamic batch, opset 18, train's metadata) to ``path``; with ``gait_clock`` its
+    frames carry the gait phase (weighted 0)."""
     order = list(order or g1.JOINT_NAMES)
     if kind == "stand":
         w, b = stand_weights(order)
@@ -70,15 +73,17 @@ def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: l
         w, b = np.zeros((len(order), policy_obs.OBS_DIM)), np.full(len(order), 3.0)
     else:
         raise ValueError(f"kind: {kind!r}")
+    dim = policy_obs.obs_dim(gait_clock)
+    w = np.concatenate([w, np.zeros((len(w), dim - w.shape[1]))], axis=1)
     model = LinearPolicy(w, b, depth).eval()
-    inputs = (torch.zeros(1, policy_obs.HISTORY, policy_obs.OBS_DIM),) + ((torch.zeros(1, 1, 18, 32),) if depth else ())
+    inputs = (torch.zeros(1, policy_obs.HISTORY, dim),) + ((torch.zeros(1, 1, 18, 32),) if depth else ())
     names = ["history", "depth"] if depth else ["history"]
     batch = torch.export.Dim("batch", min=1, max=1024)
     path.parent.mkdir(parents=True, exist_ok=True)
     torch.onnx.export(model, inputs, str(path), input_names=names, output_names=["actions"], opset_version=18,
                       dynamo=True, external_data=False, dynamic_shapes=tuple({0: batch} for _ in inputs), verbose=False)
     proto = onnx.load(str(path))
-    for k, v in g1_metadata(order).items():
+    for k, v in g1_metadata(order, gait_clock).items():
         p = proto.metadata_props.add()
         p.key, p.value = k, json.dumps(v)
     onnx.save(proto, str(path))

@@ -351,19 +351,23 @@ def test_late_policy_steps_are_counted(stand_bundle: Path) -> None:
 
 
 # ---------------------------------------------------------------- observation parity
-def test_observation_matches_the_training_env_on_recorded_states(stand_bundle: Path) -> None:
-    """Run the training env; rebuild each step's policy history from the MuJoCo state as LowState would carry it."""
+@pytest.mark.parametrize("gait_clock", [False, True], ids=["paper_96", "gait_clock_98"])
+def test_observation_matches_the_training_env_on_recorded_states(stand_bundle: Path, gait_clock: bool,
+                                                                  tmp_path: Path) -> None:
+    """Run the training env; rebuild each step's policy history from the MuJoCo state as LowState would carry it
+    (with the gait clock: the runtime's clock follows the env's episode clock)."""
     from test_sim_env import _balance_actions, make_env
 
-    env = make_env(1, depth={"enabled": False})
-    b = load_bundle(stand_bundle)
+    env = make_env(1, depth={"enabled": False}, gait={"clock": gait_clock})
+    b = load_bundle(make_bundle(tmp_path, gait_clock=True) if gait_clock else stand_bundle)
+    assert b.obs_dim == pobs.obs_dim(gait_clock) and (b.gait_period == 0.8 if gait_clock else b.gait_period is None)
     ob = ObservationBuilder(b)
     obs = env.get_observations()
     qpos, qvel = env.backend.state("qpos")[0].double().numpy(), env.backend.state("qvel")[0].double().numpy()
     ob.push(ob.frame(qpos[3:7], qvel[3:6], qpos[7:], qvel[6:], env.command[0].numpy(), np.zeros(29)))
     np.testing.assert_allclose(ob.history.reshape(-1), obs["policy"][0].numpy(), atol=1e-5)
     for step in range(40):
-        action = _balance_actions(obs["policy"], env.action_scale)
+        action = _balance_actions(obs["policy"], env.action_scale, pobs.obs_dim(gait_clock))
         obs, _, dones, _ = env.step(action)
         assert not dones.any()
         qpos = env.backend.state("qpos")[0].double().numpy()
@@ -375,7 +379,10 @@ def test_observation_matches_the_training_env_on_recorded_states(stand_bundle: P
         ob.push(frame)
         np.testing.assert_allclose(ob.history.reshape(-1), obs["policy"][0].numpy(), atol=2e-5,
                                    err_msg=f"step {step}")
-    assert np.abs(obs["policy"][0].numpy()[-pobs.OBS_DIM:][pobs.SLICES["joint_vel"]]).max() > 1e-3  # it moved
+    newest = obs["policy"][0].numpy()[-pobs.obs_dim(gait_clock):]
+    assert np.abs(newest[pobs.SLICES["joint_vel"]]).max() > 1e-3  # it moved
+    if gait_clock:  # 40 steps of 0.02 s: one full 0.8 s cycle, the phase back at 0
+        np.testing.assert_allclose(newest[pobs.slices(True)["gait_phase"]], [0.0, 1.0], atol=1e-5)
 
 
 def test_depth_processing_matches_training_on_the_same_frames() -> None:

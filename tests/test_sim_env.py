@@ -121,8 +121,8 @@ def test_default_pose_zero_action_falls_and_terminates() -> None:
     assert (ended_at > 25).all(), ended_at  # it does stand for a moment
 
 
-def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor) -> torch.Tensor:
-    """A hand-written stance controller that reads only the policy observation [N, 8*96].
+def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor, frame_dim: int = pobs.OBS_DIM) -> torch.Tensor:
+    """A hand-written stance controller that reads only the policy observation [N, 8*96] (8 x ``frame_dim``).
 
     From the newest frame: the base pitch / lateral lean from projected gravity, and the ankle and
     hip joint positions relative to the default pose. Ankle targets push against the ankles' own
@@ -130,7 +130,7 @@ def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor) -> torch.Ten
     pelvis. Returned as actions [N, 29] (target offset / action scale).
     """
     j, sl = JOINT_INDEX, pobs.SLICES
-    frame = obs[:, -pobs.OBS_DIM:]
+    frame = obs[:, -frame_dim:]
     g = frame[:, sl["projected_gravity"]] / pobs.SCALES["projected_gravity"]
     q = frame[:, sl["joint_pos"]] / pobs.SCALES["joint_pos"]
     pitch = torch.atan2(g[:, 0], -g[:, 2])  # > 0: leaning forward (nose down)
@@ -201,7 +201,8 @@ def _state(n: int = 3, **over) -> MdpState:
                 joint_pos_rel=z(29), joint_pos_obs_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29),
                 action=z(29), last_action=z(29), command=z(3), foot_contact=torch.ones(n, 2, dtype=torch.bool),
                 foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_mode_time=z(2),
-                foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), contact_force=z(31), terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
+                foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), gait_phase=torch.full((n,), 0.3), contact_force=z(31),
+                terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
                 moving=torch.ones(n, dtype=torch.bool))
     return MdpState(**(base | over))
 
@@ -213,7 +214,7 @@ def test_sign_of_every_reward_term() -> None:
     cfg = RewardConfig()
     n = 3
     extra = {"terminated": torch.zeros(n, dtype=torch.bool), "soft_lower": -torch.ones(29), "soft_upper": torch.ones(29),
-             "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0}
+             "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0, "stance_fraction": 0.55}
     fell = extra | {"terminated": torch.ones(n, dtype=torch.bool)}
     rows = lambda *v: torch.tensor([list(v)]).repeat(n, 1)  # noqa: E731
 
@@ -231,6 +232,9 @@ def test_sign_of_every_reward_term() -> None:
         "termination": (_state(), fell),
         "feet_air_time": (_state(foot_contact=single, foot_mode_time=torch.full((n, 2), 0.3)), extra),
         "feet_clearance": (_state(foot_height=rows(0.09, 0.04)), extra),
+        "gait_contact": (_state(foot_contact=single), extra),  # phase 0.3: left in stance, right swinging
+        "gait_clearance": (_state(foot_height=rows(0.04, 0.09)), extra),  # the right foot lifted
+        "feet_swing_height": (_state(foot_contact=single, foot_height=rows(0.04, 0.2)), extra),
         "feet_slide": (_state(foot_vel_xy=torch.ones(n, 2, 2)), extra),
         "flat_orientation": (_state(projected_gravity=rows(0.3, 0, -0.95)), extra),
         "lin_vel_z": (_state(base_lin_vel=rows(0, 0, 0.5)), extra),
@@ -246,8 +250,10 @@ def test_sign_of_every_reward_term() -> None:
         "joint_deviation_waist": (_state(joint_pos_rel=dev(WAIST_JOINTS)), extra),
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
-    cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0)  # off by default; signs still tested
-    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time", "feet_clearance"}
+    cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0, gait_contact=1.0, gait_clearance=1.0,
+                       feet_swing_height=-1.0)  # off by default; signs still tested
+    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time", "feet_clearance",
+                "gait_contact", "gait_clearance"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
     for name, (s, x) in on.items():
         _, parts = rewards.compute(s, cfg, x, 0.02)
@@ -272,6 +278,28 @@ def test_sign_of_every_reward_term() -> None:
     assert torch.allclose(clear((0.04, 0.09)), clear((0.09, 0.04))) and torch.allclose(clear((0.04, 0.09)), torch.tensor(0.05 * 0.02))
     assert torch.allclose(clear((0.04, 0.5)), clear((0.0, cfg.clearance_cap))) and (clear((0.04, 0.04)) == 0).all()
     assert (clear((0.04, 0.09), moving=torch.zeros(n, dtype=torch.bool)) == 0).all()
+    # gait contact: the share of feet following the clock (left stance at phase < 0.55, right half a cycle
+    # later), nothing when told to stand
+    both, none_ = torch.ones(n, 2, dtype=torch.bool), torch.zeros(n, 2, dtype=torch.bool)
+    gait = lambda c, ph, **k: rewards.compute(_state(foot_contact=c, gait_phase=torch.full((n,), ph), **k),  # noqa: E731
+                                              cfg, extra, 0.02)[1]["gait_contact"]
+    assert torch.allclose(gait(single, 0.3), torch.tensor(0.02)) and torch.allclose(gait(single, 0.8), torch.tensor(0.0))
+    assert torch.allclose(gait(~single, 0.8), torch.tensor(0.02)) and torch.allclose(gait(both, 0.3), torch.tensor(0.01))
+    assert torch.allclose(gait(both, 0.52), torch.tensor(0.02))  # double support: 0.5-0.55 and 0-0.05
+    assert torch.allclose(gait(none_, 0.3), torch.tensor(0.01)) and (gait(single, 0.3, moving=none_[:, 0]) == 0).all()
+    # gait clearance: the clock's swing foot above the stance foot, capped; the wrong foot lifted costs;
+    # nothing in double support or when told to stand
+    gclear = lambda h, ph, **k: rewards.compute(_state(foot_height=rows(*h), gait_phase=torch.full((n,), ph), **k),  # noqa: E731
+                                                cfg, extra, 0.02)[1]["gait_clearance"]
+    assert torch.allclose(gclear((0.04, 0.09), 0.3), torch.tensor(0.05 * 0.02))  # right swings (its phase 0.8)
+    assert torch.allclose(gclear((0.09, 0.04), 0.3), torch.tensor(-0.05 * 0.02))  # the stance foot lifted
+    assert torch.allclose(gclear((0.09, 0.04), 0.8), torch.tensor(0.05 * 0.02))  # left swings
+    assert torch.allclose(gclear((0.04, 0.5), 0.3), torch.tensor(cfg.clearance_cap * 0.02))
+    assert (gclear((0.04, 0.09), 0.52) == 0).all() and (gclear((0.04, 0.09), 0.3, moving=none_[:, 0]) == 0).all()
+    # swing height: only feet in the air, zero at the target height
+    swing = lambda c, h: rewards.compute(_state(foot_contact=c, foot_height=rows(*h)), cfg, extra, 0.02)[1]["feet_swing_height"]  # noqa: E731
+    assert (swing(single, (0.3, cfg.swing_height_target)) == 0).all() and (swing(both, (0.3, 0.3)) == 0).all()
+    assert torch.allclose(swing(none_, (0.0, 0.18)), torch.tensor(-(0.08**2 + 0.1**2) * 0.02))
     # progress: linear in the speed along the command up to it, negative against it, 0 for slow commands
     prog = lambda c, v: float(rewards.velocity_progress(torch.tensor([c]), torch.tensor([v]), 0.2))  # noqa: E731
     assert prog([0.5, 0.0], [0.3, 0.0]) == pytest.approx(0.6) and prog([0.5, 0.0], [0.9, 0.0]) == pytest.approx(1.0)
@@ -690,3 +718,39 @@ def test_foot_height_is_measured_above_the_terrain_and_tells_a_lifted_foot() -> 
         obs, *_ = env.step(_balance_actions(obs["policy"], env.action_scale) + _lift_left_actions(env.action_scale))
     h = env.last_state.foot_height
     assert (h[:, 0] - h[:, 1] > 0.03).all(), h
+
+
+def test_gait_clock_appends_the_episode_phase_to_the_observation_and_restarts_at_reset(tmp_path, monkeypatch) -> None:
+    """With env.gait.clock, o_t ends in (sin, cos) of 2 pi t / period (t: the episode's time); a reset restarts it."""
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning log to the working directory
+    env = make_env(2, depth={"enabled": False}, gait={"clock": True, "period_s": 0.5})
+    d = pobs.obs_dim(gait_clock=True)
+    phase_slice = pobs.slices(gait_clock=True)["gait_phase"]
+    obs = env.get_observations()
+    assert d == pobs.OBS_DIM + 2 and obs["policy"].shape == (2, pobs.HISTORY * d) and obs["critic"].shape == (2, d + 3)
+    for k in range(1, 8):
+        obs, _, dones, _ = env.step(torch.zeros(2, 29))
+        assert not dones.any()
+        angle = 2 * math.pi * (k * 0.02 / 0.5)
+        newest = obs["policy"].reshape(2, pobs.HISTORY, d)[:, -1]
+        assert torch.allclose(newest[:, phase_slice], torch.tensor([math.sin(angle), math.cos(angle)]).expand(2, 2),
+                              atol=1e-5), k
+    # the critic sees the same clean frame (no observation noise here), then the base velocity
+    assert torch.equal(newest, obs["critic"][:, :d])
+    env.inject_nan(1)
+    obs, _, dones, _ = env.step(torch.zeros(2, 29))
+    assert dones.tolist() == [False, True]
+    hist = obs["policy"].reshape(2, pobs.HISTORY, d)
+    assert torch.allclose(hist[1, :, phase_slice], torch.tensor([0.0, 1.0]).expand(pobs.HISTORY, 2))  # phase 0, filled
+    angle = 2 * math.pi * (8 * 0.02 / 0.5)
+    assert torch.allclose(hist[0, -1, phase_slice], torch.tensor([math.sin(angle), math.cos(angle)]), atol=1e-5)
+
+
+def test_gait_contact_without_the_clock_is_refused() -> None:
+    with pytest.raises(ConfigError, match="rewards.gait_contact.*gait.clock"):
+        build(EnvConfig, {"rewards": {"gait_contact": 1.0}})
+    with pytest.raises(ConfigError, match="rewards.gait_clearance.*gait.clock"):
+        build(EnvConfig, {"rewards": {"gait_clearance": 1.0}})
+    assert build(EnvConfig, {"rewards": {"gait_contact": 1.0}, "gait": {"clock": True}}).gait.clock
+    with pytest.raises(ConfigError, match="stance_fraction"):
+        build(EnvConfig, {"gait": {"stance_fraction": 1.2}})

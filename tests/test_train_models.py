@@ -267,3 +267,31 @@ def test_without_rgbd_depth_does_not_change_the_action(tmp_path):
     path = export_onnx(blind, tmp_path / "blind.onnx", {})
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     assert [i.name for i in session.get_inputs()] == ["history"]
+
+
+def test_gait_clock_frames_flow_from_the_train_config_to_the_onnx_graph(tmp_path):
+    """env.gait.clock: train passes 98-feature frames to the actor, whose floor covers the phase and whose
+    export takes history [B, 8, 98] and names gait_phase in its layout."""
+    from shared import policy_obs as pobs
+    from shared.config import build
+    from stages.train.config import TrainConfig
+
+    rl = build(TrainConfig, {"env": {"gait": {"clock": True}}}, "train").rsl_rl_cfg("m", "cpu")
+    assert rl["actor"]["frame_dim"] == 98 == pobs.obs_dim(gait_clock=True)
+    assert "frame_dim" not in build(TrainConfig, {}, "train").rsl_rl_cfg("m", "cpu")["actor"]
+    torch.manual_seed(3)
+    obs = make_obs(16)
+    obs["policy"] = torch.randn(16, 8 * 98)
+    model = ParkourFormerActor(obs, GROUPS, "actor", 29, frame_dim=98)
+    floor = model.obs_normalizer.floor.flatten()
+    assert floor.shape == (98,) and float(floor[-1]) == pytest.approx(pobs.NORM_FLOOR["gait_phase"])
+    model.eval()
+    path = export_onnx(model, tmp_path / "policy.onnx", {})
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    assert session.get_inputs()[0].shape[1:] == [8, 98]
+    with torch.no_grad():
+        actions = model(obs)
+    out = session.run(None, {"history": obs["policy"].reshape(16, 8, 98).numpy(), "depth": obs["depth"].numpy()})
+    np.testing.assert_allclose(out[0], actions.numpy(), atol=1e-5, rtol=0)
+    meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
+    assert meta["policy_obs_layout"].endswith("gait_phase[96:98]")

@@ -52,7 +52,7 @@ class OnnxPolicy:
 
     def __call__(self, obs: TensorDict) -> torch.Tensor:
         flat = obs[self.history_group]
-        feeds = {"history": flat.reshape(len(flat), policy_obs.HISTORY, policy_obs.OBS_DIM).cpu().numpy()}
+        feeds = {"history": flat.reshape(len(flat), policy_obs.HISTORY, -1).cpu().numpy()}  # [N, 8, 96 or 98]
         if "depth" in self.inputs:
             feeds["depth"] = obs[self.depth_group].cpu().numpy()
         if "height_scan" in self.inputs:  # a privileged teacher's export: the x-major scan grid as an image

@@ -65,7 +65,7 @@ class PolicyModel(nn.Module, ABC):
         self.history_frames = history_frames
         """Frames in the policy history (8)."""
         self.frame_dim = frame_dim
-        """Width of one policy frame o_t (96)."""
+        """Width of one policy frame o_t (96; 98 with the gait clock)."""
         self.output_dim = output_dim
         """Action dimension (29)."""
         self.history_group, self.depth_group = self._resolve_groups(obs, obs_groups, obs_set)
@@ -77,7 +77,9 @@ class PolicyModel(nn.Module, ABC):
 
         # One normaliser per frame feature, shared over the 8 frames: the frames have the same layout.
         self.obs_normalization = obs_normalization
-        floor = policy_obs.normalizer_floor() if frame_dim == policy_obs.OBS_DIM else [0.01] * frame_dim
+        floor = (policy_obs.normalizer_floor() if frame_dim == policy_obs.OBS_DIM
+                 else policy_obs.normalizer_floor(gait_clock=True) if frame_dim == policy_obs.obs_dim(gait_clock=True)
+                 else [0.01] * frame_dim)
         self.obs_normalizer: nn.Module = FlooredNormalization(floor) if obs_normalization else nn.Identity()
 
         dist_class, dist_cfg = resolve_class(distribution_cfg or DEFAULT_DISTRIBUTION)
@@ -182,7 +184,8 @@ class PolicyModel(nn.Module, ABC):
         meta = {
             "model_class": f"{type(self).__module__}:{type(self).__name__}",
             "history_frames": str(self.history_frames),
-            "policy_obs_layout": ", ".join(f"{n}[{s.start}:{s.stop}]" for n, s in policy_obs.SLICES.items()),
+            "policy_obs_layout": ", ".join(f"{n}[{s.start}:{s.stop}]" for n, s in policy_obs.slices(
+                gait_clock=self.frame_dim == policy_obs.obs_dim(gait_clock=True)).items()),
             "history_order": "oldest first (o_{t-7} .. o_t)",
             "action_dim": str(self.output_dim),
         }

@@ -169,6 +169,16 @@ class RewardConfig:
     """|h_left - h_right|, the feet's height difference above the terrain, capped at ``clearance_cap``, while
     a move is commanded. Unlike air time it pays from the first centimetre a foot lifts (a swing that has
     not yet left the ground, or a lunge on both feet, earns 0 air time but not 0 here)."""
+    gait_contact: float = 0.0
+    """Mean over the feet of [contact == the gait clock's stance] (unitree_rl_gym's G1 ``contact``
+    term), while a move is commanded; needs ``env.gait.clock`` (the policy must see the schedule)."""
+    gait_clearance: float = 0.0
+    """The gait clock's swing foot's height above its stance foot, clipped to +-``clearance_cap`` (lifting
+    the wrong foot costs), 0 in double support, while a move is commanded; needs ``env.gait.clock``.
+    feet_clearance with the schedule's sign: it pays the first centimetre of the right lift."""
+    feet_swing_height: float = 0.0
+    """Sum over the feet in the air of (height above the terrain - ``swing_height_target``)^2
+    (unitree_rl_gym's G1 term; penalised)."""
     feet_slide: float = -0.1
     """sum of foot xy speed while in contact."""
     flat_orientation: float = -1.0
@@ -203,6 +213,8 @@ class RewardConfig:
     """Commands slower than this (m/s) get no velocity_progress (the ratio is ill-conditioned near 0)."""
     clearance_cap: float = 0.1
     """Cap (m) of the feet_clearance term (about a G1 swing's foot lift)."""
+    swing_height_target: float = 0.08
+    """Foot height (m) above the terrain that feet_swing_height wants in the air (unitree_rl_gym's G1)."""
     air_time_threshold: float = 0.4
     """Cap (s) of the biped air-time term (a normal G1 swing lasts 0.3-0.4 s)."""
     base_height_target: float | None = None
@@ -212,6 +224,7 @@ class RewardConfig:
         require(self.tracking_std > 0, "tracking_std", f"must be > 0, got {self.tracking_std}")
         require(self.air_time_threshold > 0, "air_time_threshold", "must be > 0")
         require(self.clearance_cap > 0, "clearance_cap", "must be > 0")
+        require(self.swing_height_target > 0, "swing_height_target", "must be > 0")
         require(self.progress_min_speed > 0, "progress_min_speed", "must be > 0")
         require(self.base_height_target is None or self.base_height_target > 0, "base_height_target", "must be > 0")
 
@@ -219,7 +232,7 @@ class RewardConfig:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
             "track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_clearance",
-            "feet_slide",
+            "gait_contact", "gait_clearance", "feet_swing_height", "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
             "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",
             "joint_deviation_arms")}
@@ -475,6 +488,25 @@ class ReferenceInitConfig:
 
 
 @dataclass
+class GaitConfig:
+    """A gait clock (unitree_rl_gym's G1 recipe): a cycle phase phi = (t / period) mod 1 from the start
+    of the episode; the left foot's stance is phi < stance_fraction, the right foot's half a cycle later.
+    With ``clock`` on, (sin 2 pi phi, cos 2 pi phi) is appended to o_t (shared/policy_obs.py) and the
+    ``gait_contact`` reward pays feet that follow the schedule; the robot side runs the same clock."""
+
+    clock: bool = False
+    """Append the gait phase to the policy observation (96 -> 98 features)."""
+    period_s: float = 0.8
+    """One gait cycle (s): two steps (unitree_rl_gym's G1: 0.8 s)."""
+    stance_fraction: float = 0.55
+    """Share of the cycle each foot is in stance (> 0.5: a short double support)."""
+
+    def __post_init__(self) -> None:
+        require(self.period_s > 0, "period_s", f"must be > 0, got {self.period_s}")
+        require(0 < self.stance_fraction < 1, "stance_fraction", f"must be in (0, 1), got {self.stance_fraction}")
+
+
+@dataclass
 class EnvConfig:
     """The batched G1 parkour env."""
 
@@ -512,6 +544,7 @@ class EnvConfig:
     randomization: RandomizationConfig = field(default_factory=RandomizationConfig)
     curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
     reference_init: ReferenceInitConfig = field(default_factory=ReferenceInitConfig)
+    gait: GaitConfig = field(default_factory=GaitConfig)
 
     def __post_init__(self) -> None:
         require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
@@ -519,3 +552,6 @@ class EnvConfig:
         require(self.warp_nconmax >= 0 and self.warp_njmax >= 0, "warp_nconmax", "buffer sizes must be >= 0")
         require(self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
         require(self.action_clip > 0, "action_clip", f"must be > 0, got {self.action_clip}")
+        for term in ("gait_contact", "gait_clearance"):
+            require(getattr(self.rewards, term) == 0 or self.gait.clock, f"rewards.{term}",
+                    "pays feet that follow the gait clock's schedule: set env.gait.clock: true so the policy sees it")

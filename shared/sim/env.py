@@ -141,7 +141,8 @@ class ParkourEnv(VecEnv):
         self.joint_lower, self.joint_upper = f32(JOINT_LOWER), f32(JOINT_UPPER)
         self.reward_consts = {"soft_lower": f32(SOFT_JOINT_LOWER), "soft_upper": f32(SOFT_JOINT_UPPER),
                               "undesired_bodies": self.undesired_ids,
-                              "contact_threshold": cfg.terminations.contact_force_threshold}
+                              "contact_threshold": cfg.terminations.contact_force_threshold,
+                              "stance_fraction": cfg.gait.stance_fraction}
         self.nominal = {"geom_friction": f32(m.geom_friction), "body_mass": f32(m.body_mass),
                         "body_ipos": f32(m.body_ipos)}
 
@@ -200,7 +201,9 @@ class ParkourEnv(VecEnv):
         self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread,
                                          kernels="warp" if cfg.backend == "warp" else "numba")
                              if cfg.depth.enabled else None)
-        self.policy_history = observations.History(n, pobs.HISTORY, pobs.OBS_DIM, dev)
+        self.gait_clock = cfg.gait.clock
+        """Whether o_t carries the gait phase (98 features instead of the paper's 96)."""
+        self.policy_history = observations.History(n, pobs.HISTORY, pobs.obs_dim(self.gait_clock), dev)
         self.amp_history = observations.History(n, pobs.HISTORY, amp.AMP_DIM, dev)
         self.recorder = None
         """Optional ``recording.EpisodeRecorder`` fed every step."""
@@ -247,6 +250,7 @@ class ParkourEnv(VecEnv):
             foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt,
             foot_height=torch.nan_to_num(foot_pos[..., 2] - ground[:, 1:]),
             contact_force=torch.nan_to_num(force),
+            gait_phase=(self.episode_length_buf.float() * (self.dt / self.cfg.gait.period_s)) % 1.0,
             terrain_height=ground[:, 0], standing=self.standing,
             moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)
 
@@ -372,13 +376,13 @@ class ParkourEnv(VecEnv):
         oc = self.cfg.observations
         gen = self.generator if oc.noise else None
         noisy = oc.noise and oc.noise_scale > 0
-        pf = observations.policy_frame(s, oc.noise_scale if noisy else 0.0, gen)
+        pf = observations.policy_frame(s, oc.noise_scale if noisy else 0.0, gen, self.gait_clock)
         af = observations.amp_frame(s)
         self.policy_history.push(pf)
         self.amp_history.push(af)
         self.policy_history.fill(fresh, pf[fresh])
         self.amp_history.fill(fresh, af[fresh])
-        groups = {"policy": self.policy_history.flat(), "critic": observations.critic_frame(s, None if noisy else pf),
+        groups = {"policy": self.policy_history.flat(), "critic": observations.critic_frame(s, None if noisy else pf, self.gait_clock),
                   "amp": self.amp_history.flat(),
                   "height_scan": observations.height_scan(s, self.hmap, self.scan_pattern, oc.height_scan.clip)}
         if self.depth_camera is not None:

@@ -16,14 +16,22 @@ def policy_parts(s: MdpState) -> dict[str, torch.Tensor]:
     """Raw (unscaled, noise-free) parts of o_t by name, as in ``policy_obs.LAYOUT``."""
     return {"base_ang_vel": s.base_ang_vel, "projected_gravity": s.projected_gravity,
             "velocity_command": s.command, "joint_pos": s.joint_pos_obs_rel, "joint_vel": s.joint_vel,
-            "last_action": s.action}
+            "last_action": s.action, "gait_phase": gait_phase_features(s.gait_phase)}
 
 
-def policy_frame(s: MdpState, noise_scale: float, generator: torch.Generator | None) -> torch.Tensor:
-    """o_t [N, 96]: parts in the paper's order, uniform noise (before scaling) then scales."""
+def gait_phase_features(phase: torch.Tensor) -> torch.Tensor:
+    """[N, 2] (sin 2 pi phi, cos 2 pi phi) of the gait phase phi [N]."""
+    angle = 2 * torch.pi * phase
+    return torch.stack([torch.sin(angle), torch.cos(angle)], dim=-1)
+
+
+def policy_frame(s: MdpState, noise_scale: float, generator: torch.Generator | None,
+                 gait_clock: bool = False) -> torch.Tensor:
+    """o_t [N, 96] ([N, 98] with the gait clock): parts in the paper's order, uniform noise (before
+    scaling) then scales."""
     parts = policy_parts(s)
     out = []
-    for name, width in pobs.LAYOUT:
+    for name, width in pobs.layout(gait_clock):
         x = parts[name]
         if x.shape[-1] != width:
             raise ValueError(f"policy obs part {name}: expected width {width}, got {x.shape[-1]}")
@@ -34,10 +42,10 @@ def policy_frame(s: MdpState, noise_scale: float, generator: torch.Generator | N
     return torch.cat(out, dim=-1)
 
 
-def critic_frame(s: MdpState, clean_frame: torch.Tensor | None = None) -> torch.Tensor:
-    """[N, 99]: the noise-free o_t (``clean_frame`` if already computed) followed by the base linear
-    velocity (privileged)."""
-    clean = policy_frame(s, 0.0, None) if clean_frame is None else clean_frame
+def critic_frame(s: MdpState, clean_frame: torch.Tensor | None = None, gait_clock: bool = False) -> torch.Tensor:
+    """[N, 99] ([N, 101] with the gait clock): the noise-free o_t (``clean_frame`` if already computed)
+    followed by the base linear velocity (privileged)."""
+    clean = policy_frame(s, 0.0, None, gait_clock) if clean_frame is None else clean_frame
     return torch.cat([clean, s.base_lin_vel], dim=-1)
 
 

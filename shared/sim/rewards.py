@@ -69,6 +69,33 @@ def feet_clearance(foot_height: torch.Tensor, moving: torch.Tensor, cap: float) 
     return (foot_height[:, 0] - foot_height[:, 1]).abs().clamp(max=cap) * moving.float()
 
 
+def gait_stance(phase: torch.Tensor, stance_fraction: float) -> torch.Tensor:
+    """[N, 2] bool: the gait clock's stance of the left foot (phase < fraction) and the right (half a cycle later)."""
+    legs = torch.stack([phase, (phase + 0.5) % 1.0], dim=-1)
+    return legs < stance_fraction
+
+
+def gait_contact(foot_contact: torch.Tensor, phase: torch.Tensor, stance_fraction: float,
+                 moving: torch.Tensor) -> torch.Tensor:
+    """Share of the feet whose contact matches the gait clock's stance, while moving; in [0, 1]."""
+    match = (foot_contact == gait_stance(phase, stance_fraction)).float().mean(-1)
+    return match * moving.float()
+
+
+def gait_clearance(foot_height: torch.Tensor, phase: torch.Tensor, stance_fraction: float, moving: torch.Tensor,
+                   cap: float) -> torch.Tensor:
+    """Height of the clock's swing foot above its stance foot (clipped to +-cap; 0 in double support), while moving."""
+    stance = gait_stance(phase, stance_fraction)
+    lead = (foot_height[:, 0] - foot_height[:, 1]).clamp(-cap, cap)  # > 0: the left foot is higher
+    sign = (~stance[:, 0] & stance[:, 1]).float() - (stance[:, 0] & ~stance[:, 1]).float()  # +1 left swings, -1 right
+    return lead * sign * moving.float()
+
+
+def feet_swing_height(foot_height: torch.Tensor, foot_contact: torch.Tensor, target: float) -> torch.Tensor:
+    """Sum over the feet in the air of (height above the terrain - target)^2 (penalised)."""
+    return ((foot_height - target) ** 2 * (~foot_contact).float()).sum(-1)
+
+
 def feet_slide(contact: torch.Tensor, foot_vel_xy: torch.Tensor) -> torch.Tensor:
     """Sum over feet in contact of their horizontal speed (penalised)."""
     return (foot_vel_xy.norm(dim=-1) * contact.float()).sum(-1)
@@ -140,6 +167,10 @@ TERMS: dict[str, RewardTerm] = {
     "termination": lambda s, c, x: termination(x["terminated"]),
     "feet_air_time": lambda s, c, x: feet_air_time(s.foot_contact, s.foot_mode_time, s.moving, c.air_time_threshold),
     "feet_clearance": lambda s, c, x: feet_clearance(s.foot_height, s.moving, c.clearance_cap),
+    "gait_contact": lambda s, c, x: gait_contact(s.foot_contact, s.gait_phase, x["stance_fraction"], s.moving),
+    "gait_clearance": lambda s, c, x: gait_clearance(s.foot_height, s.gait_phase, x["stance_fraction"], s.moving,
+                                                     c.clearance_cap),
+    "feet_swing_height": lambda s, c, x: feet_swing_height(s.foot_height, s.foot_contact, c.swing_height_target),
     "feet_slide": lambda s, c, x: feet_slide(s.foot_contact, s.foot_vel_xy),
     "flat_orientation": lambda s, c, x: flat_orientation(s.projected_gravity),
     "lin_vel_z": lambda s, c, x: lin_vel_z(s.base_lin_vel),

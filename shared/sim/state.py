@@ -51,6 +51,8 @@ class MdpState:
     """[N, 2, 2] foot horizontal velocity (world)."""
     foot_height: torch.Tensor
     """[N, 2] height (m) of each foot's frame above the terrain under it."""
+    gait_phase: torch.Tensor
+    """[N] gait clock phase in [0, 1) (``env.gait``): episode time / period, mod 1."""
     contact_force: torch.Tensor
     """[N, B] contact force magnitude (N) on each body of the model."""
     terrain_height: torch.Tensor

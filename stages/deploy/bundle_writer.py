@@ -100,6 +100,18 @@ def git_commit(root: Path) -> str:
     return head + ("-dirty" if dirty else "")
 
 
+def gait_clock(meta: dict, terms: list[dict]) -> dict:
+    """{"gait_clock": period and stance} for a policy that observes the gait phase, else {}."""
+    gait = meta.get("gait") or {}
+    observed = any(t["name"] == "gait_phase" for t in terms)
+    if observed != bool(gait.get("clock", False)):
+        raise PolicyError("metadata gait.clock and policy_obs_layout disagree about the gait_phase term")
+    if not observed:
+        return {}
+    return {"gait_clock": {"period_s": float(gait["period_s"]), "stance_fraction": float(gait["stance_fraction"]),
+                           "phase": "control steps since the policy started x dt / period, mod 1"}}
+
+
 def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, list[int]], outputs: list[str],
                opset: int, provenance: dict) -> dict:
     """The bundle.yaml mapping (floats at full precision: yaml writes repr)."""
@@ -150,7 +162,7 @@ def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, 
         "action": {"clip": float(env.action_clip), "target": "default_pos + action_scale * clip(action, -clip, clip)"},
         "observation": {"terms": terms, "noise": "none (the runtime adds none)",
                         "history": {"frames": int(meta["history_frames"]), "order": "oldest first",
-                                    "fill_at_start": "every slot = the first frame"}},
+                                    "fill_at_start": "every slot = the first frame"}} | gait_clock(meta, terms),
         "command": command,
         "depth": depth,
         "control": {"dt": float(meta["control_dt"]), "sim_dt": float(meta.get("sim_dt", g1.SIM_DT)),

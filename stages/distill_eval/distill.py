@@ -28,6 +28,7 @@ import pyarrow.parquet as pq
 import torch
 from tensordict import TensorDict
 
+from shared import policy_obs
 from shared.config import build, to_dict
 from shared.deploy_metadata import deploy_metadata
 from shared.evaluation.policies import find_train_cfg, load_train_cfg
@@ -119,6 +120,8 @@ def run(cfg: DistillConfig, ctx: StageContext) -> None:
     teacher_groups = check_teacher_layout(teacher_cfg, env.get_observations(), teacher_cfg_path)
 
     train_cfg = rsl_rl_cfg(cfg, dict(teacher_cfg["rsl_rl"]["actor"]), teacher_groups, rank)
+    if env.gait_clock:  # the teacher's env observes the gait phase, so the student's frames carry it too
+        train_cfg["student"]["frame_dim"] = policy_obs.obs_dim(gait_clock=True)
     ckpt_dir = ctx.out("checkpoints/x").parent
     if rank == 0:
         train_cfg["logger"] = {"class_name": "stages.distill_eval.distill_metrics:DistillMetrics",

@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 from typing import Any, Literal
 
+from shared import policy_obs
 from shared.config import require, to_dict
 from shared.g1 import CONTROL_DT
 from shared.sim.config import EnvConfig
@@ -182,6 +183,8 @@ class TrainConfig:
         ppo = to_dict(self.ppo)
         actor_obs = ["policy", "depth"] if self.env.depth.enabled else ["policy"]
         actor_kwargs = dict(self.model.actor_kwargs)
+        if self.env.gait.clock:  # o_t carries the gait phase: 98 features a frame
+            actor_kwargs["frame_dim"] = policy_obs.obs_dim(gait_clock=True)
         if self.model.perception == "height_scan":
             actor_obs = ["policy", "height_scan"]
             actor_kwargs["scan_shape"] = list(self.env.observations.height_scan.grid_shape)

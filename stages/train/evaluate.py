@@ -148,7 +148,7 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
     running = torch.ones(n, dtype=torch.bool, device=dev)
     survived, along, yaw_err, track, path, single = (torch.zeros(n, device=dev) for _ in range(6))
     fell = torch.zeros(n, dtype=torch.bool, device=dev)
-    cmd = obs["policy"].view(n, pobs.HISTORY, pobs.OBS_DIM)[:, -1, pobs.SLICES["velocity_command"]].clone()
+    cmd = obs["policy"].view(n, pobs.HISTORY, -1)[:, -1, pobs.SLICES["velocity_command"]].clone()  # 96 or 98 a frame
     cmd = cmd / pobs.SCALES["velocity_command"]
     speed = cmd[:, :2].norm(dim=-1).clamp(min=1e-6)
     prev_xy = env.backend.state("qpos")[:, :2].float().clone()

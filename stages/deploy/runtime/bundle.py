@@ -70,6 +70,8 @@ class Bundle:
     policy_path: Path
     input_names: tuple[str, ...]
     sim2sim: dict | None = field(default=None)
+    gait_period: float | None = field(default=None)
+    """Gait clock period (s) when the policy observes the gait phase (``observation.gait_clock``)."""
 
     @property
     def obs_dim(self) -> int:
@@ -159,6 +161,12 @@ def load_bundle(root: str | Path, verify: bool = True) -> Bundle:
                               float(b["sigma"]), float(d["near"]), float(d["far"]), int(d["update_every"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(f"{BUNDLE_YAML}: depth: {exc}") from None
+    gait_period = None
+    if "gait_clock" in _get(doc, "observation", dict):
+        gait_period = _finite(float(_get(doc, "observation.gait_clock.period_s", (int, float))),
+                              "observation.gait_clock.period_s")
+        if gait_period <= 0:
+            raise BundleError(f"{BUNDLE_YAML}: observation.gait_clock.period_s: must be > 0, got {gait_period}")
     policy = root / _get(doc, "policy.file", str)
     if not policy.is_file():
         raise BundleError(f"{policy}: missing")
@@ -172,4 +180,5 @@ def load_bundle(root: str | Path, verify: bool = True) -> Bundle:
                                                                       "action.clip"),
         obs_terms=tuple(terms), history=int(_get(doc, "observation.history.frames", int)),
         command_low=low, command_high=high, control_dt=float(_get(doc, "control.dt", (int, float))),
-        depth=depth, policy_path=policy, input_names=tuple(_get(doc, "policy.inputs", dict)), sim2sim=sim2sim)
+        depth=depth, policy_path=policy, input_names=tuple(_get(doc, "policy.inputs", dict)), sim2sim=sim2sim,
+        gait_period=gait_period)
