@@ -32,7 +32,9 @@ def deploy_metadata(actor: str, depth: DepthConfig, env: ParkourEnv) -> dict:
         "policy_obs_layout": [list(x) for x in policy_obs.layout(env.gait_clock)],
         "policy_obs_scales": {k: policy_obs.SCALES[k] for k, _ in policy_obs.layout(env.gait_clock)},
         "gait": {"clock": env.gait_clock, "period_s": env.cfg.gait.period_s,
-                 "stance_fraction": env.cfg.gait.stance_fraction},
+                 "stance_fraction": env.cfg.gait.stance_fraction}
+        | ({"reference_cycle": env.gait_cycle.cpu().tolist(), "reference_speed": env.gait_speed,
+            "reference_clip": env.cfg.gait.reference_clip} if env.gait_cycle is not None else {}),
         "history_frames": policy_obs.HISTORY, "actor": actor,
         "depth": {"enabled": depth.enabled, "shape": [1, 18, 32], "near": depth.near, "far": depth.far},
     }

@@ -17,8 +17,10 @@ import torch
 from shared import g1, policy_obs
 
 
-def g1_metadata(order: list[str] | None = None, gait_clock: bool = False) -> dict:
-    """train's ``deploy_metadata`` fields, with every joint array in ``order`` (default: SDK order)."""
+def g1_metadata(order: list[str] | None = None, gait_clock: bool = False,
+                gait_reference: np.ndarray | None = None) -> dict:
+    """train's ``deploy_metadata`` fields, with every joint array in ``order`` (default: SDK order);
+    ``gait_reference`` [40, 29] (policy order, 0.8 s at 0.02 s, 0.5 m/s) makes the action a residual around it."""
     order = list(order or g1.JOINT_NAMES)
     idx = [g1.JOINT_INDEX[n] for n in order]
     a = g1.ACTUATORS
@@ -26,9 +28,12 @@ def g1_metadata(order: list[str] | None = None, gait_clock: bool = False) -> dic
             "effort_limit": a.effort_limit[idx].tolist(), "action_scale": a.action_scale[idx].tolist(),
             "default_joint_pos": g1.DEFAULT_JOINT_POS[idx].tolist(), "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,
             "policy_obs_layout": [list(x) for x in policy_obs.layout(gait_clock)], "policy_obs_scales": policy_obs.SCALES,
-            "gait": {"clock": gait_clock, "period_s": 0.8, "stance_fraction": 0.55},
+            "gait": {"clock": gait_clock, "period_s": 0.8, "stance_fraction": 0.55}
+            | ({"reference_cycle": np.asarray(gait_reference).tolist(), "reference_speed": 0.5,
+                "reference_clip": "test"} if gait_reference is not None else {}),
             "history_frames": policy_obs.HISTORY, "actor": "test",
-            "command_envelope": {"lin_vel_x": [-0.5, 1.0], "lin_vel_y": [-0.3, 0.3], "yaw_rate": [-1.0, 1.0]}}
+            "command_envelope": {"lin_vel_x": [-0.5, 1.0], "lin_vel_y": [-0.3, 0.3], "yaw_rate": [-1.0, 1.0],
+                                 "stand_threshold": 0.1}}
 
 
 class LinearPolicy(torch.nn.Module):
@@ -63,7 +68,7 @@ def stand_weights(order: list[str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: list[str] | None = None,
-                  gait_clock: bool = False) -> Path:
+                  gait_clock: bool = False, gait_reference: np.ndarray | None = None) -> Path:
     """Write a test policy (dynamic batch, opset 18, train's metadata) to ``path``; with ``gait_clock`` its
     frames carry the gait phase (weighted 0)."""
     order = list(order or g1.JOINT_NAMES)
@@ -83,7 +88,7 @@ def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: l
     torch.onnx.export(model, inputs, str(path), input_names=names, output_names=["actions"], opset_version=18,
                       dynamo=True, external_data=False, dynamic_shapes=tuple({0: batch} for _ in inputs), verbose=False)
     proto = onnx.load(str(path))
-    for k, v in g1_metadata(order, gait_clock).items():
+    for k, v in g1_metadata(order, gait_clock, gait_reference).items():
         p = proto.metadata_props.add()
         p.key, p.value = k, json.dumps(v)
     onnx.save(proto, str(path))

@@ -516,3 +516,29 @@ print(len(mods), sorted(k for k in sys.modules if k.split('.')[0] in ('torch', '
     assert p.returncode == 0, p.stderr
     n, loaded = p.stdout.split(" ", 1)
     assert int(n) >= 12 and loaded.strip() == "[]"
+
+
+def test_a_gait_reference_bundle_adds_the_cycle_to_the_target_as_the_env_does(tmp_path: Path) -> None:
+    """target = default + amplitude x offsets[step mod K] + scale x action, amplitude = |v_xy| / speed (<= 1)."""
+    k = np.arange(40)[:, None]
+    offsets = 0.2 * np.sin(2 * np.pi * k / 40 + np.linspace(0, 3, 29)[None])  # [40, 29] policy (SDK) order
+    c = controller(make_bundle(tmp_path, gait_reference=offsets), max_target_step=10.0)
+    b = c.bundle
+    np.testing.assert_allclose(b.gait_offsets, offsets, atol=1e-12)
+    assert b.gait_period == 0.8 and b.gait_speed == 0.5 and b.stand_threshold == 0.1 and b.obs_dim == 98
+    t = _run_to(c, Mode.POLICY)
+    for i, (cmd, amp) in enumerate(((np.array([0.25, 0.0, 0.0]), 0.5), (np.array([0.6, 0.8, 0.0]), 1.0),
+                                    (np.array([0.05, 0.0, 0.0]), 0.0))):
+        t += 0.02
+        c.on_lowstate(lowstate(DEFAULT), t)
+        c.command = cmd
+        c.tick(t)
+        steps = c.obs.steps  # the frame just built was number steps - 1: the target is for frame `steps`
+        want = b.default_pos + b.action_scale * c.last_action + amp * offsets[steps % 40]
+        np.testing.assert_allclose(c.target, want, atol=1e-6, err_msg=str(i))
+    # the envelope clamps vy to 0.3 first: |(0.6, 0.3)| = 0.67 > 0.5 -> amplitude 1 (checked above)
+    bad = tmp_path / "bad"
+    from stages.deploy.bundle_writer import PolicyError
+
+    with pytest.raises(PolicyError, match="reference_cycle: expected \\[40, 29\\]"):
+        make_bundle(bad, gait_reference=offsets[:30])

@@ -754,3 +754,55 @@ def test_gait_contact_without_the_clock_is_refused() -> None:
     assert build(EnvConfig, {"rewards": {"gait_contact": 1.0}, "gait": {"clock": True}}).gait.clock
     with pytest.raises(ConfigError, match="stance_fraction"):
         build(EnvConfig, {"gait": {"stance_fraction": 1.2}})
+
+
+def _walk_motions(path, period: int = 25, cycles: int = 3, speed: float = 0.5) -> np.ndarray:
+    """A motions.parquet with one walk clip of ``cycles`` cycles and a bit: joints swing at the gait period,
+    the left foot touches down at frames 5, 5 + period, ...; returns its joint offsets at those frames."""
+    import json
+
+    f = np.arange(5 + period * cycles + 10)
+    phase = 2 * np.pi * (f - 5) / period
+    amp = np.linspace(0.05, 0.4, 29)
+    q = DEFAULT_JOINT_POS + amp * np.sin(phase[:, None] + np.linspace(0, 2, 29))
+    left = ((f - 5) % period < period // 2) & (f >= 5)
+    n = len(f)
+    table = pa.table({"clip_index": np.zeros(n, dtype=np.int64), "joint_pos": q.tolist(),
+                      "contact_left": left.tolist(), "base_lin_vel": np.tile([speed, 0.0, 0.0], (n, 1)).tolist()})
+    meta = {b"clips": json.dumps([{"clip_index": 0, "clip": "walk_test", "kind": "walk"}]).encode()}
+    pq.write_table(table.replace_schema_metadata(meta), path)
+    return q - DEFAULT_JOINT_POS
+
+
+def test_reference_cycle_is_the_mean_cycle_from_left_touchdown(tmp_path) -> None:
+    from shared.sim import gait
+
+    offsets = _walk_motions(tmp_path / "motions.parquet")
+    ref = gait.reference_cycle(tmp_path / "motions.parquet", "walk_test", 50)  # 25 frames -> 50 phase bins
+    assert ref.offsets.shape == (50, 29) and ref.cycles == 3 and ref.speed == pytest.approx(0.5)
+    np.testing.assert_allclose(ref.offsets[::2], offsets[5:30], atol=1e-5)  # bin 2k = frame 5 + k
+    np.testing.assert_allclose(ref.offsets[1], (offsets[5] + offsets[6]) / 2, atol=1e-5)  # interpolated
+    with pytest.raises(ValueError, match="motions.parquet: env.gait.reference_clip: no clip 'run'"):
+        gait.reference_cycle(tmp_path / "motions.parquet", "run", 50)
+    amp = gait.amplitude(torch.tensor([[0.25, 0.0, 0.0], [0.3, 0.4, 0.0], [0.05, 0.0, 0.0], [0.0, 0.0, 0.5]]), 0.5, 0.1)
+    assert torch.allclose(amp, torch.tensor([0.5, 1.0, 0.0, 0.0]))
+
+
+def test_reference_cycle_moves_the_pd_target_by_the_clock(tmp_path) -> None:
+    """Zero residual: the PD target is default + amplitude x cycle[next step], amplitude from the command."""
+    from shared.sim import gait
+
+    _walk_motions(tmp_path / "motions.parquet")
+    cfg = {"clock": True, "period_s": 0.5, "reference_clip": "walk_test", "motions": str(tmp_path / "motions.parquet")}
+    env = make_env(2, depth={"enabled": False}, gait=cfg)
+    ref = gait.reference_cycle(tmp_path / "motions.parquet", "walk_test", 25)
+    for k in range(1, 6):
+        amp = gait.amplitude(env.command, ref.speed, 0.1)
+        env.step(torch.zeros(2, 29))
+        want = env.default_joint_pos + amp[:, None] * torch.as_tensor(ref.offsets[k % 25])
+        assert torch.allclose(env.targets, want, atol=1e-5), k
+    assert (amp > 0).all()
+    with pytest.raises(ConfigError, match="gait.reference_clip.*gait.clock"):
+        build(EnvConfig, {"gait": {"reference_clip": "walk_test"}})
+    with pytest.raises(ConfigError, match="period_s.*whole number"):
+        build(EnvConfig, {"gait": {"clock": True, "reference_clip": "walk_test", "period_s": 0.81}})

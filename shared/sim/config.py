@@ -500,9 +500,17 @@ class GaitConfig:
     """One gait cycle (s): two steps (unitree_rl_gym's G1: 0.8 s)."""
     stance_fraction: float = 0.55
     """Share of the cycle each foot is in stance (> 0.5: a short double support)."""
+    reference_clip: str | None = None
+    """A motions.parquet clip (e.g. ``walk_1.0``) whose mean cycle, resampled to the period, the PD target
+    follows with the action as a residual (shared/sim/gait.py); None: the action is around the default pose."""
+    motions: Path | None = None
+    """motions.parquet of ``reference_clip`` (the train stage fills in its dependency)."""
 
     def __post_init__(self) -> None:
         require(self.period_s > 0, "period_s", f"must be > 0, got {self.period_s}")
+        steps = self.period_s / 0.02
+        require(self.reference_clip is None or abs(steps - round(steps)) < 1e-6, "period_s",
+                f"a reference cycle needs a whole number of 0.02 s control steps, got {self.period_s}")
         require(0 < self.stance_fraction < 1, "stance_fraction", f"must be in (0, 1), got {self.stance_fraction}")
 
 
@@ -552,6 +560,8 @@ class EnvConfig:
         require(self.warp_nconmax >= 0 and self.warp_njmax >= 0, "warp_nconmax", "buffer sizes must be >= 0")
         require(self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
         require(self.action_clip > 0, "action_clip", f"must be > 0, got {self.action_clip}")
+        require(self.gait.reference_clip is None or self.gait.clock, "gait.reference_clip",
+                "a reference cycle follows the gait clock: set env.gait.clock: true so the policy sees its phase")
         for term in ("gait_contact", "gait_clearance"):
             require(getattr(self.rewards, term) == 0 or self.gait.clock, f"rewards.{term}",
                     "pays feet that follow the gait clock's schedule: set env.gait.clock: true so the policy sees it")

@@ -43,7 +43,7 @@ from shared.g1 import (
     build_mujoco_spec,
 )
 from shared.heightfield import Heightfield
-from shared.sim import commands, curriculum, observations, randomization, rewards, terminations
+from shared.sim import commands, curriculum, gait, observations, randomization, rewards, terminations
 from shared.sim.backend import add_contact_force_sensor, add_ctrl_history, make_backend
 from shared.sim.config import EnvConfig
 from shared.sim.depth import DepthCamera
@@ -201,6 +201,17 @@ class ParkourEnv(VecEnv):
         self.depth_camera = (DepthCamera(cfg.depth, self.hmap, n, depth_gen, dev, cfg.nthread,
                                          kernels="warp" if cfg.backend == "warp" else "numba")
                              if cfg.depth.enabled else None)
+        self.gait_cycle = None
+        """Offsets [K, 29] of the reference cycle the PD target follows (``env.gait.reference_clip``), or None."""
+        if cfg.gait.reference_clip is not None:
+            if cfg.gait.motions is None:
+                raise ValueError("env.gait.motions: a reference cycle (reference_clip "
+                                 f"{cfg.gait.reference_clip!r}) needs a motions.parquet path")
+            ref = gait.reference_cycle(cfg.gait.motions, cfg.gait.reference_clip,
+                                       int(round(cfg.gait.period_s / self.dt)))
+            self.gait_cycle = torch.as_tensor(ref.offsets, device=dev)
+            self.gait_speed = ref.speed
+            """The reference clip's forward speed (m/s): amplitude 1 at this command."""
         self.gait_clock = cfg.gait.clock
         """Whether o_t carries the gait phase (98 features instead of the paper's 96)."""
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.obs_dim(self.gait_clock), dev)
@@ -287,6 +298,10 @@ class ParkourEnv(VecEnv):
         # Encoder calibration offsets: the robot's PD acts on the angle it reads (true + offset), so
         # the target in true joint space is the commanded one minus the offset.
         target = self.default_joint_pos - self.joint_offsets + a * self.action_scale
+        if self.gait_cycle is not None:  # the action is a residual around the reference cycle's next frame
+            k = (self.episode_length_buf + 1) % len(self.gait_cycle)
+            amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold)
+            target = target + amp[:, None] * self.gait_cycle[k]
         rc = cfg.randomization
         if rc.actuator_delay and rc.actuator_delay_steps[1] > 0 and not self.engine_delay:
             sched = randomization.ctrl_schedule(self.targets, target, self.delay, self.decimation).double()

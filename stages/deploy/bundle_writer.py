@@ -100,6 +100,13 @@ def git_commit(root: Path) -> str:
     return head + ("-dirty" if dirty else "")
 
 
+def _stand_threshold(meta: dict) -> float:
+    try:
+        return float(meta["command_envelope"]["stand_threshold"])
+    except (KeyError, TypeError, ValueError):
+        raise PolicyError("metadata command_envelope.stand_threshold: needed by the gait reference's amplitude") from None
+
+
 def gait_clock(meta: dict, terms: list[dict]) -> dict:
     """{"gait_clock": period and stance} for a policy that observes the gait phase, else {}."""
     gait = meta.get("gait") or {}
@@ -108,8 +115,22 @@ def gait_clock(meta: dict, terms: list[dict]) -> dict:
         raise PolicyError("metadata gait.clock and policy_obs_layout disagree about the gait_phase term")
     if not observed:
         return {}
-    return {"gait_clock": {"period_s": float(gait["period_s"]), "stance_fraction": float(gait["stance_fraction"]),
-                           "phase": "control steps since the policy started x dt / period, mod 1"}}
+    out = {"period_s": float(gait["period_s"]), "stance_fraction": float(gait["stance_fraction"]),
+           "phase": "control steps since the policy started x dt / period, mod 1"}
+    if "reference_cycle" in gait:  # the action is a residual around this cycle (shared/sim/gait.py)
+        cycle = np.asarray(gait["reference_cycle"], dtype=float)
+        steps = float(gait["period_s"]) / float(meta["control_dt"])
+        if cycle.ndim != 2 or cycle.shape[1] != len(meta["joint_names"]) or abs(cycle.shape[0] - steps) > 1e-6:
+            raise PolicyError(f"metadata gait.reference_cycle: expected [{steps:g}, {len(meta['joint_names'])}] "
+                              f"offsets, got shape {list(cycle.shape)}")
+        out["reference"] = {
+            "clip": str(gait.get("reference_clip", "")), "speed": float(gait["reference_speed"]),
+            "target": "default_pos + amplitude x offsets[step mod K] + action_scale x action, step = the frame "
+                      "the target is for (steps since start + 1)",
+            "amplitude": "clip(|command vx, vy| / speed, 0, 1); 0 when |command| <= stand_threshold",
+            "stand_threshold": _stand_threshold(meta),
+            "offsets": [[float(x) for x in row] for row in cycle]}
+    return {"gait_clock": out}
 
 
 def bundle_doc(meta: dict, env: EnvConfig, cfg: DeployConfig, inputs: dict[str, list[int]], outputs: list[str],

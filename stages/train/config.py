@@ -167,6 +167,9 @@ class TrainConfig:
         require(self.model.perception != "height_scan" or not self.env.depth.enabled, "model.perception",
                 "height_scan reads the privileged scan instead of depth: set env.depth.enabled: false "
                 "(a teacher renders no depth)")
+        require(not (self.warm_start.enabled and self.env.gait.reference_clip is not None), "warm_start.enabled",
+                "the warm start's labels hold the PD target around the default pose; with env.gait.reference_clip "
+                "the action is a residual around the reference cycle")
         max_steps = round(self.env.terminations.episode_length_s / CONTROL_DT)
         require(self.evaluation.steps <= max_steps, "evaluation.steps",
                 f"must be <= the episode length ({max_steps} steps), got {self.evaluation.steps}")

@@ -74,6 +74,8 @@ def build_env(cfg: TrainConfig, terrain: Path, tiles: Path, seed: int, device: s
     env_cfg["terrain"].update(heightfield=str(terrain), tiles=str(tiles))
     if cfg.env.reference_init.probability > 0 and env_cfg["reference_init"]["motions"] is None:
         env_cfg["reference_init"]["motions"] = str(motions)
+    if cfg.env.gait.reference_clip is not None and env_cfg["gait"]["motions"] is None:
+        env_cfg["gait"]["motions"] = str(motions)
     return ParkourEnv(build(EnvConfig, env_cfg, "train.env"))
 
 
