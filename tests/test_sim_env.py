@@ -802,6 +802,13 @@ def test_reference_cycle_moves_the_pd_target_by_the_clock(tmp_path) -> None:
         want = env.default_joint_pos + amp[:, None] * torch.as_tensor(ref.offsets[k % 25])
         assert torch.allclose(env.targets, want, atol=1e-5), k
     assert (amp > 0).all()
+    # the resolved cycle (as train_cfg.json records it) rebuilds the same env without motions.parquet
+    resolved = {"clock": True, "period_s": 0.5, "reference_clip": "walk_test",
+                "cycle_offsets": env.gait_cycle.tolist(), "cycle_speed": env.gait_speed}
+    again = make_env(2, depth={"enabled": False}, gait=resolved)
+    assert torch.equal(again.gait_cycle, env.gait_cycle) and again.gait_speed == env.gait_speed
+    with pytest.raises(ConfigError, match="cycle_offsets: expected \\[25, 29\\]"):
+        build(EnvConfig, {"gait": resolved | {"cycle_offsets": resolved["cycle_offsets"][:5]}})
     with pytest.raises(ConfigError, match="gait.reference_clip.*gait.clock"):
         build(EnvConfig, {"gait": {"reference_clip": "walk_test"}})
     with pytest.raises(ConfigError, match="period_s.*whole number"):

@@ -505,12 +505,26 @@ class GaitConfig:
     follows with the action as a residual (shared/sim/gait.py); None: the action is around the default pose."""
     motions: Path | None = None
     """motions.parquet of ``reference_clip`` (the train stage fills in its dependency)."""
+    cycle_offsets: list[list[float]] | None = None
+    """The resolved cycle [K, 29] (joint offsets from the default pose by phase bin); the train stage
+    records it in train_cfg.json so evaluation, distillation and deploy rebuild the same env without
+    motions.parquet. Takes precedence over ``motions``."""
+    cycle_speed: float | None = None
+    """The resolved cycle's forward speed (m/s), with ``cycle_offsets``."""
 
     def __post_init__(self) -> None:
         require(self.period_s > 0, "period_s", f"must be > 0, got {self.period_s}")
         steps = self.period_s / 0.02
         require(self.reference_clip is None or abs(steps - round(steps)) < 1e-6, "period_s",
                 f"a reference cycle needs a whole number of 0.02 s control steps, got {self.period_s}")
+        require((self.cycle_offsets is None) == (self.cycle_speed is None), "cycle_speed",
+                "cycle_offsets and cycle_speed come together")
+        if self.cycle_offsets is not None:
+            require(self.reference_clip is not None, "cycle_offsets", "a resolved cycle needs its reference_clip")
+            k = int(round(steps))
+            require(len(self.cycle_offsets) == k and all(len(r) == 29 for r in self.cycle_offsets), "cycle_offsets",
+                    f"expected [{k}, 29] (period_s / 0.02 phase bins x joints)")
+            require(self.cycle_speed > 0, "cycle_speed", f"must be > 0, got {self.cycle_speed}")
         require(0 < self.stance_fraction < 1, "stance_fraction", f"must be in (0, 1), got {self.stance_fraction}")
 
 

@@ -203,12 +203,15 @@ class ParkourEnv(VecEnv):
                              if cfg.depth.enabled else None)
         self.gait_cycle = None
         """Offsets [K, 29] of the reference cycle the PD target follows (``env.gait.reference_clip``), or None."""
-        if cfg.gait.reference_clip is not None:
-            if cfg.gait.motions is None:
+        gc = cfg.gait
+        if gc.cycle_offsets is not None:  # resolved by the train stage (train_cfg.json)
+            self.gait_cycle = torch.tensor(gc.cycle_offsets, dtype=torch.float32, device=dev)
+            self.gait_speed = float(gc.cycle_speed)
+        elif gc.reference_clip is not None:
+            if gc.motions is None:
                 raise ValueError("env.gait.motions: a reference cycle (reference_clip "
-                                 f"{cfg.gait.reference_clip!r}) needs a motions.parquet path")
-            ref = gait.reference_cycle(cfg.gait.motions, cfg.gait.reference_clip,
-                                       int(round(cfg.gait.period_s / self.dt)))
+                                 f"{gc.reference_clip!r}) needs a motions.parquet path or cycle_offsets")
+            ref = gait.reference_cycle(gc.motions, gc.reference_clip, int(round(gc.period_s / self.dt)))
             self.gait_cycle = torch.as_tensor(ref.offsets, device=dev)
             self.gait_speed = ref.speed
             """The reference clip's forward speed (m/s): amplitude 1 at this command."""

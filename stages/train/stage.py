@@ -111,7 +111,10 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
                                "metrics_path": str(ctx.out("metrics.parquet")),
                                "tensorboard_dir": str(ctx.out("tensorboard/x").parent),
                                "total_iterations": cfg.iterations}
-        ctx.out("train_cfg.json").write_text(json.dumps({"stage": to_dict(cfg), "rsl_rl": train_cfg}, indent=1))
+        stage_cfg = to_dict(cfg)
+        if env.gait_cycle is not None:  # consumers rebuild the same env without motions.parquet
+            stage_cfg["env"]["gait"] |= {"cycle_offsets": env.gait_cycle.cpu().tolist(), "cycle_speed": env.gait_speed}
+        ctx.out("train_cfg.json").write_text(json.dumps({"stage": stage_cfg, "rsl_rl": train_cfg}, indent=1))
     runner = TrainRunner(env, train_cfg, log_dir=str(ckpt_dir) if rank == 0 else None, device=device)
     if cfg.resume_from is not None:
         src = ctx.repo_root / cfg.resume_from
