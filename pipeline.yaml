@@ -270,7 +270,7 @@ profiles:
       amp: {hidden_dims: [256, 128], loss_coef: 0.005, grad_penalty_coef: 20.0, learning_rate: 2.0e-5}
     # minutes on 2 cores: the rows the cpu run trained on, 4 episodes per cell, each corruption at one
     # strong level besides clean and the training noise
-    evaluate:
+    evaluate: &cpu_evaluate
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
@@ -303,10 +303,38 @@ profiles:
     # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances
     tables:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
-    motion_retarget:
+    motion_retarget: &cpu_motion_retarget
       procedural: {duration_s: 16.0, stair_count: 8}
       min_kept_s: 120.0
       require_all_kinds: true
+  # The cpu profile with the gait clock and the reference cycle (train README, "A gait clock and a
+  # reference cycle"), trained long enough to walk: measured as 280 + 380 + 240 resumed iterations of
+  # this config (1 h 47 min of training on 2 cores, ~7 s per iteration): mean action, rows 0-1, survival
+  # 100 / 100 / 88% on flat / rough / slope, speed_ratio 0.95 / 0.75 / 0.63, tracking 0.82 / 0.68 / 0.62.
+  # Under a 0.5 m/s command its bundle trips the runtime's joint-limit check in the sim-to-sim gate
+  # (the policy drives the waist pitch and ankle roll past their stops), so the bundle is published
+  # marked as failed; the runtime refuses --live without --accept-failed-gate.
+  cpu_long:
+    motion_retarget: *cpu_motion_retarget
+    train:
+      iterations: 900
+      save_interval: 100
+      max_row: 2
+      env:
+        num_envs: 384
+        observations: {noise: false}
+        randomization: {pushes: false, joint_offsets: false}
+        commands: {velocity_fraction: 0.7}
+        reference_init: {probability: 0.2}
+        gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0}
+        rewards: {gait_contact: 1.0}
+      ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
+      prediction: {loss_coef: 0.001}
+      amp: {hidden_dims: [256, 128], loss_coef: 0.005, grad_penalty_coef: 20.0, learning_rate: 2.0e-5}
+    evaluate: *cpu_evaluate
+    deploy:
+      require_sim2sim: false
+      gate: {command: [0.5, 0.0, 0.0]}
   paper:
     motion_retarget:
       procedural:
