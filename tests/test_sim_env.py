@@ -121,6 +121,30 @@ def test_default_pose_zero_action_falls_and_terminates() -> None:
     assert (ended_at > 25).all(), ended_at  # it does stand for a moment
 
 
+def test_joint_limit_termination_matches_the_runtime_trip() -> None:
+    """With ``terminations.joint_limit_ratio`` an encoder reading past the range x ratio ends the episode
+    (the deploy runtime damps there); without it the same reading does not; the ratio must be >= 1."""
+    from shared.g1 import JOINT_LOWER, JOINT_UPPER
+    from shared.sim import terminations
+
+    lo, hi = torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 2.0])
+    q = torch.tensor([[0.0, 1.0], [1.01, 1.0], [0.0, -0.01]])
+    assert terminations.joint_out_of_range(q, lo, hi).tolist() == [False, True, True]
+    j = JOINT_INDEX["left_ankle_roll_joint"]
+    half = (JOINT_UPPER[j] - JOINT_LOWER[j]) / 2
+    for ratio, ends in ((1.05, True), (None, False)):
+        env = make_env(2, terminations={"joint_limit_ratio": ratio})
+        # env 0's encoder reads 0.5 x half past the upper limit of its ankle roll: a calibration offset
+        env.joint_offsets[0, j] = float(JOINT_UPPER[j] - env.default_joint_pos[j] + 0.5 * half)
+        _, _, dones, extras = env.step(torch.zeros(2, 29))
+        assert dones.tolist() == [ends, False], ratio
+        assert ("/env/joint_limit_terminated" in extras["log"]) == ends
+        if ends:
+            assert float(extras["log"]["/env/joint_limit_terminated"]) == 0.5
+    with pytest.raises(ConfigError, match="joint_limit_ratio"):
+        build(EnvConfig, {"terminations": {"joint_limit_ratio": 0.9}})
+
+
 def _balance_actions(obs: torch.Tensor, action_scale: torch.Tensor, frame_dim: int = pobs.OBS_DIM) -> torch.Tensor:
     """A hand-written stance controller that reads only the policy observation [N, 8*96] (8 x ``frame_dim``).
 

@@ -254,9 +254,16 @@ class TerminationConfig:
     """Contact force (N) that counts as touching."""
     max_joint_vel: float = 100.0
     """Joint speed (rad/s) above which the physics counts as unstable (env reset alone, logged)."""
+    joint_limit_ratio: float | None = None
+    """Terminate when a joint's encoder reading leaves its [lower, upper] range scaled by this about the
+    range's middle: the deploy runtime damps the robot there (its ``safety.joint_limit_ratio``, 1.05), so
+    a policy that drives joints into their stops in sim fails on the robot. None: off."""
 
     def __post_init__(self) -> None:
         require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
+        require(self.joint_limit_ratio is None or self.joint_limit_ratio >= 1.0, "joint_limit_ratio",
+                f"must be >= 1 (a share of the joint range; below 1 the default pose may trip), "
+                f"got {self.joint_limit_ratio}")
 
 
 @dataclass

@@ -139,6 +139,11 @@ class ParkourEnv(VecEnv):
         self.action_scale = f32(ACTUATORS.action_scale)
         self.kp, self.kd = f32(ACTUATORS.kp), f32(ACTUATORS.kd)
         self.joint_lower, self.joint_upper = f32(JOINT_LOWER), f32(JOINT_UPPER)
+        ratio = cfg.terminations.joint_limit_ratio
+        if ratio is not None:
+            mid, half = (self.joint_lower + self.joint_upper) / 2, (self.joint_upper - self.joint_lower) / 2
+            self.trip_lower, self.trip_upper = mid - ratio * half, mid + ratio * half
+            """Joint readings beyond which the deploy runtime trips (and so an episode ends)."""
         self.reward_consts = {"soft_lower": f32(SOFT_JOINT_LOWER), "soft_upper": f32(SOFT_JOINT_UPPER),
                               "undesired_bodies": self.undesired_ids,
                               "contact_threshold": cfg.terminations.contact_force_threshold,
@@ -336,6 +341,12 @@ class ParkourEnv(VecEnv):
         terminated |= terminations.base_too_low(s.base_pos[:, 2], s.terrain_height, tc.min_base_height)
         if tc.torso_contact:
             terminated |= terminations.torso_contact(s.contact_force[:, self.terminal_ids], tc.contact_force_threshold)
+        joint_trip = None
+        if tc.joint_limit_ratio is not None:
+            # the encoder's reading, which is what the runtime checks
+            joint_trip = terminations.joint_out_of_range(s.joint_pos_obs_rel + self.default_joint_pos,
+                                                         self.trip_lower, self.trip_upper)
+            terminated |= joint_trip
         # Leaving the map is no failure of the policy (a velocity episode may walk 20 m): a truncation.
         outside = terminations.out_of_bounds(self.hmap.inside(s.base_pos[:, :2], cfg.terrain.border_margin))
         time_out = (terminations.timeout(self.episode_length_buf, self.max_episode_length) | outside) & ~terminated
@@ -376,6 +387,8 @@ class ParkourEnv(VecEnv):
         log = {"/env/unstable_resets": unstable.sum().float(), "/env/terminated": terminated.float().mean(),
                "/curriculum/mean_level": self.level.float().mean(),
                "/curriculum/command_level": self.command_level}
+        if joint_trip is not None:
+            log["/env/joint_limit_terminated"] = (joint_trip & ~unstable).float().mean()
         self.last_state = s
         if len(ids):
             self.unstable_total += int(unstable.sum())

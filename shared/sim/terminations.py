@@ -20,6 +20,11 @@ def base_too_low(base_z: torch.Tensor, terrain_z: torch.Tensor, min_height: floa
     return (base_z - terrain_z) < min_height
 
 
+def joint_out_of_range(q: torch.Tensor, low: torch.Tensor, high: torch.Tensor) -> torch.Tensor:
+    """Any joint reading [N, J] lies outside [low, high] (the deploy runtime's joint-limit trip)."""
+    return ((q < low) | (q > high)).any(-1)
+
+
 def out_of_bounds(inside: torch.Tensor) -> torch.Tensor:
     """The base left the terrain (``inside`` [N] from ``HeightMap.inside``)."""
     return ~inside
