@@ -319,6 +319,24 @@ def test_full_update_on_synthetic_rollout(class_name, motion_file):
     assert alg.storage.step == 0  # cleared for the next rollout
 
 
+@pytest.mark.parametrize("accuracy, steps", [(0.9, False), (0.7, True)])
+def test_discriminator_steps_only_while_its_accuracy_is_at_most_max_accuracy(accuracy, steps, motion_file):
+    """amp.max_accuracy 0.8: a mini-batch on which D scores 0.9 leaves D as it was; at 0.7 D learns."""
+    torch.manual_seed(0)
+    cfg = runner_cfg("shared.models.baselines:MLPActor", motion_file, amp_cfg={"max_accuracy": 0.8})
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    loss = alg.discriminator.loss
+    alg.discriminator.loss = lambda *a, **k: loss(*a, **k) | {"accuracy": torch.tensor(accuracy)}
+    before = [p.detach().clone() for p in alg.discriminator.parameters()]
+    rollout(alg)
+    losses = alg.update()
+    moved = [not torch.equal(a, b) for a, b in zip(before, alg.discriminator.parameters(), strict=True)]
+    assert all(moved) if steps else not any(moved)
+    assert losses["disc_step_fraction"] == float(steps)
+    with pytest.raises(ConfigError, match="max_accuracy"):
+        build(AmpConfig, {"max_accuracy": 0.5})
+
+
 def test_style_reward_is_added_before_returns(motion_file):
     torch.manual_seed(0)
     cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,

@@ -18,7 +18,8 @@ PANELS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("L_pred", ("Loss/prediction",)),
     ("actor gradient norm", ("Loss/grad_norm_surrogate", "Loss/grad_norm_prediction")),
     ("discriminator output", ("Loss/disc_reference", "Loss/disc_policy")),
-    ("style reward, D accuracy", ("Loss/style_reward", "Loss/disc_accuracy")),
+    ("style reward, D accuracy, D step fraction", ("Loss/style_reward", "Loss/disc_accuracy",
+                                                   "Loss/disc_step_fraction")),
     ("curriculum: terrain level, command level", ("curriculum/mean_level", "curriculum/command_level")),
 )
 """(title, metric columns) of each panel."""

@@ -56,6 +56,10 @@ class AmpConfig:
     weight_decay: float = 3e-4
     grad_penalty_coef: float = 5.0
     """w_gp on reference windows."""
+    max_accuracy: float = 1.0
+    """D takes its optimiser step on a mini-batch only while its accuracy there is at most this (3D-GAN's
+    balance, Wu et al. 2016), so that it cannot run away from the policy and pin the style reward at 0;
+    1.0: D always steps."""
     loss_coef: float = 0.05
     """c4: weight of the generator term through ŝ (see module docstring); below c2 so L_pred leads."""
     grad_to_prediction: bool = True
@@ -81,6 +85,7 @@ class AmpConfig:
         require(self.learning_rate > 0, "learning_rate", "must be > 0")
         require(self.weight_decay >= 0, "weight_decay", "must be >= 0")
         require(self.grad_penalty_coef >= 0, "grad_penalty_coef", "must be >= 0")
+        require(0.5 < self.max_accuracy <= 1.0, "max_accuracy", f"must be in (0.5, 1], got {self.max_accuracy}")
         require(self.loss_coef >= 0, "loss_coef", "must be >= 0")
         require(self.style_reward_weight >= 0, "style_reward_weight", "must be >= 0")
         require(self.reference_batch_size >= 0, "reference_batch_size", "must be >= 0")

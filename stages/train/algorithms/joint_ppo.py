@@ -279,7 +279,9 @@ class JointPPO(PPO):
             nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
             nn.utils.clip_grad_norm_(self.discriminator.parameters(), self.max_grad_norm)
             self.optimizer.step()
-            self.disc_optimizer.step()
+            disc_steps = ac.max_accuracy >= 1.0 or self._mean_over_gpus(amp["accuracy"]) <= ac.max_accuracy
+            if disc_steps:
+                self.disc_optimizer.step()
 
             num_updates += 1
             sums["surrogate"] += surrogate_loss.item()
@@ -290,6 +292,7 @@ class JointPPO(PPO):
             sums["disc_reference"] += amp["d_reference"].item()
             sums["disc_policy"] += amp["d_policy"].item()
             sums["disc_accuracy"] += amp["accuracy"].item()
+            sums["disc_step_fraction"] += float(disc_steps)
             sums["prediction_valid_fraction"] += batch.prediction_mask.mean().item()
             if pred_loss is not None:
                 sums["prediction"] += pred_loss.item()
@@ -306,6 +309,14 @@ class JointPPO(PPO):
         losses |= self.grad_norms
         self.last_losses = dict(losses)
         return losses
+
+    def _mean_over_gpus(self, x: torch.Tensor) -> float:
+        """A scalar's mean over the ranks (the rank itself on one GPU): every rank takes the same D step."""
+        if not self.is_multi_gpu:
+            return float(x)
+        x = x.detach().clone()
+        torch.distributed.all_reduce(x)
+        return float(x) / self.gpu_world_size
 
     def _grad_norms(self, surrogate: torch.Tensor, prediction: torch.Tensor) -> dict[str, float]:
         """Actor-gradient norms of the surrogate and of c2 L_pred (graph kept for the real backward)."""
