@@ -308,16 +308,16 @@ profiles:
       min_kept_s: 120.0
       require_all_kinds: true
   # The cpu profile with the gait clock and the reference cycle (train README, "A gait clock and a
-  # reference cycle"), trained long enough to walk: measured as 280 + 380 + 240 resumed iterations of
-  # this config (1 h 47 min of training on 2 cores, ~7 s per iteration): mean action, rows 0-1, survival
-  # 100 / 100 / 88% on flat / rough / slope, speed_ratio 0.95 / 0.75 / 0.63, tracking 0.82 / 0.68 / 0.62.
+  # reference cycle"), trained long enough to walk: measured as 280 + 380 + 240 + 300 resumed iterations of
+  # this config (2 h 22 min of training on 2 cores, ~7 s per iteration): mean action, rows 0-1, survival
+  # 100 / 100 / 100% on flat / rough / slope, speed_ratio 0.90 / 0.77 / 0.72, tracking 0.85 / 0.74 / 0.70.
   # Under a 0.5 m/s command its bundle trips the runtime's joint-limit check in the sim-to-sim gate
   # (the policy drives the waist pitch and ankle roll past their stops), so the bundle is published
   # marked as failed; the runtime refuses --live without --accept-failed-gate.
   cpu_long:
     motion_retarget: *cpu_motion_retarget
     train:
-      iterations: 900
+      iterations: 1200
       save_interval: 100
       max_row: 2
       env:
