@@ -41,10 +41,17 @@ URDF_EFFORT_LIMIT: np.ndarray = _frozen([URDF.joints[n].effort for n in JOINT_NA
 
 SOFT_LIMIT_FACTOR: float = 0.9
 """Soft joint limits keep this share of the range, centred on its middle."""
-_mid, _half = (JOINT_LOWER + JOINT_UPPER) / 2, (JOINT_UPPER - JOINT_LOWER) / 2
-SOFT_JOINT_LOWER: np.ndarray = _frozen(_mid - SOFT_LIMIT_FACTOR * _half)
+
+
+def scaled_joint_range(factor: float) -> tuple[np.ndarray, np.ndarray]:
+    """[29] lower and upper limits with each range scaled by ``factor`` about its middle (rad)."""
+    mid, half = (JOINT_LOWER + JOINT_UPPER) / 2, (JOINT_UPPER - JOINT_LOWER) / 2
+    return mid - factor * half, mid + factor * half
+
+
+SOFT_JOINT_LOWER: np.ndarray = _frozen(scaled_joint_range(SOFT_LIMIT_FACTOR)[0])
 """[29] soft lower limits (rad)."""
-SOFT_JOINT_UPPER: np.ndarray = _frozen(_mid + SOFT_LIMIT_FACTOR * _half)
+SOFT_JOINT_UPPER: np.ndarray = _frozen(scaled_joint_range(SOFT_LIMIT_FACTOR)[1])
 """[29] soft upper limits (rad)."""
 
 

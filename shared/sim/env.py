@@ -41,6 +41,7 @@ from shared.g1 import (
     SOFT_JOINT_UPPER,
     TORSO_BODY,
     build_mujoco_spec,
+    scaled_joint_range,
 )
 from shared.heightfield import Heightfield
 from shared.sim import commands, curriculum, gait, observations, randomization, rewards, terminations
@@ -139,10 +140,8 @@ class ParkourEnv(VecEnv):
         self.action_scale = f32(ACTUATORS.action_scale)
         self.kp, self.kd = f32(ACTUATORS.kp), f32(ACTUATORS.kd)
         self.joint_lower, self.joint_upper = f32(JOINT_LOWER), f32(JOINT_UPPER)
-        ratio = cfg.terminations.joint_limit_ratio
-        if ratio is not None:
-            mid, half = (self.joint_lower + self.joint_upper) / 2, (self.joint_upper - self.joint_lower) / 2
-            self.trip_lower, self.trip_upper = mid - ratio * half, mid + ratio * half
+        if cfg.terminations.joint_limit_ratio is not None:
+            self.trip_lower, self.trip_upper = map(f32, scaled_joint_range(cfg.terminations.joint_limit_ratio))
             """Joint readings beyond which the deploy runtime trips (and so an episode ends)."""
         self.reward_consts = {"soft_lower": f32(SOFT_JOINT_LOWER), "soft_upper": f32(SOFT_JOINT_UPPER),
                               "undesired_bodies": self.undesired_ids,
