@@ -85,6 +85,28 @@ def test_falling_standing_and_carried_policies_are_told_apart() -> None:
     assert again == carried
 
 
+class NoisyBalance(BalancePolicy):
+    """The stance controller plus, when sampling, noise from torch's global generator (as rsl-rl's Normal)."""
+
+    def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
+        mean = super().forward(obs, stochastic_output)
+        return mean + 0.3 * torch.randn_like(mean) if stochastic_output else mean
+
+
+def test_sampled_figures_repeat_and_leave_the_global_generator_alone() -> None:
+    ev = flat_evals(3, 60)
+    policy = NoisyBalance(ev.parts[0][0].action_scale)
+    torch.manual_seed(123)
+    state = torch.random.get_rng_state()
+    first = ev.evaluate(policy, stochastic=True).types["flat"]
+    assert torch.equal(torch.random.get_rng_state(), state)  # the training stream is untouched
+    torch.manual_seed(456)  # another global state before the second call: the figures must not follow it
+    second = ev.evaluate(policy, stochastic=True).types["flat"]
+    assert second == first
+    mean = ev.evaluate(policy, stochastic=False).types["flat"]
+    assert mean != first  # the noise reached the rollout, so the equality above is not vacuous
+
+
 class LiftLeft(BalancePolicy):
     """The stance controller with the left hip and knee flexed: the left foot leaves the ground."""
 

@@ -116,8 +116,13 @@ class EvalEnvs:
         per_type: dict[str, list[dict[str, float]]] = {}
         for k, (env, names) in enumerate(self.parts):
             env.generator.manual_seed(self.seed + 7919 * k)
-            for i, rec in enumerate(_rollout(env, policy, self.steps, stochastic)):
-                per_type.setdefault(names[i], []).append(rec)
+            # the sampled action draws from torch's global generator (rsl-rl's Normal): seed it too, in a
+            # fork, so the sampled figures repeat and the training run's own random stream is left as it was
+            dev = torch.device(env.device)
+            with torch.random.fork_rng(devices=[dev] if dev.type != "cpu" else [], device_type=dev.type):
+                torch.manual_seed(self.seed + 7919 * k + 1)
+                for i, rec in enumerate(_rollout(env, policy, self.steps, stochastic)):
+                    per_type.setdefault(names[i], []).append(rec)
         for name, recs in per_type.items():
             out.types[name] = _aggregate(recs)
         everything = [r for recs in per_type.values() for r in recs]
