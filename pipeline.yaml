@@ -308,16 +308,18 @@ profiles:
       min_kept_s: 120.0
       require_all_kinds: true
   # The cpu profile with the gait clock and the reference cycle (train README, "A gait clock and a
-  # reference cycle"), trained long enough to walk: measured as 280 + 380 + 240 + 300 resumed iterations of
-  # this config (2 h 22 min of training on 2 cores, ~7 s per iteration): mean action, rows 0-1, survival
-  # 100 / 100 / 100% on flat / rough / slope, speed_ratio 0.90 / 0.77 / 0.72, tracking 0.85 / 0.74 / 0.70.
-  # Under a 0.5 m/s command its bundle trips the runtime's joint-limit check in the sim-to-sim gate
-  # (the policy drives the waist pitch and ankle roll past their stops), so the bundle is published
-  # marked as failed; the runtime refuses --live without --accept-failed-gate.
+  # reference cycle"), trained long enough to walk, with an informative style reward (train README, "AMP
+  # that informs while it walks"): one uninterrupted run of this config, 800 iterations, 2 h 9 min of
+  # training on 2 cores (9.7 s per iteration): mean action, rows 0-1, survival 100 / 100 / 94% on flat /
+  # rough / slope, speed_ratio 0.67 / 0.52 / 0.51, tracking 0.71 / 0.58 / 0.54; D's accuracy 0.81 and the
+  # style reward 0.334 on average over the run. max_accuracy keeps D from saturating; the style reward
+  # weight and the generator term are lowered so that the informative D does not cost the walking.
+  # The bundle gate is not measured for this policy (the earlier saturated-D policy's bundle tripped the
+  # runtime's joint-limit check under 0.5 m/s, so deploy publishes a failed gate marked as such).
   cpu_long:
     motion_retarget: *cpu_motion_retarget
     train:
-      iterations: 1200
+      iterations: 800
       save_interval: 100
       max_row: 2
       env:
@@ -330,7 +332,8 @@ profiles:
         rewards: {gait_contact: 1.0}
       ppo: {num_learning_epochs: 2, num_mini_batches: 3, desired_kl: 0.05, entropy_coef: 0.002}
       prediction: {loss_coef: 0.001}
-      amp: {hidden_dims: [256, 128], loss_coef: 0.005, grad_penalty_coef: 20.0, learning_rate: 2.0e-5}
+      amp: {hidden_dims: [256, 128], loss_coef: 0.001, grad_penalty_coef: 20.0, learning_rate: 2.0e-5,
+            max_accuracy: 0.8, style_reward_weight: 0.1}
     evaluate: *cpu_evaluate
     deploy:
       require_sim2sim: false
