@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import pytest
 import torch
@@ -11,9 +12,11 @@ from smoke_terrain import bake_smoke_terrain
 
 from shared.config import build
 from shared.evaluation import Protocol, make_eval_env, parse_setting, rollout
+from shared.evaluation.protocol import UnreachableGoalWarning
 from shared.evaluation.policies import OnnxPolicy, TorchPolicy
 from shared.models import ParkourFormerActor, export_onnx
 from shared.sim import EnvConfig, ParkourEnv
+from shared.sim.tiles import load_tiles
 
 torch.set_num_threads(1)
 
@@ -34,8 +37,10 @@ def _env_cfg(**terrain) -> dict:
 
 
 def test_walker_succeeds_on_flat_and_narrow_gaps_and_fails_on_wide_gaps(smoke_terrain) -> None:
-    p = Protocol(episodes=2, episode_length_s=20.0, num_envs=4, types=("gaps_crossing",))
-    run = make_eval_env(_env_cfg(**smoke_terrain), p, {"level": 0.0}, nthread=1)
+    p = Protocol(episodes=2, episode_length_s=20.0, num_envs=4, types=("gaps_crossing",), goals=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UnreachableGoalWarning)  # the 6.5 m loop fits in 20 s
+        run = make_eval_env(_env_cfg(**smoke_terrain), p, {"level": 0.0}, nthread=1)
     recs = rollout(run.env, ScriptedWalker(run.env, speed=0.8), run.cells, p.episodes, p.seed)
     by_row = {r: [x for x in recs if x["row"] == r] for r in (0, 1)}
     widths = {0: 0.1, 1: 0.7}  # smoke gaps by row; the walker's sole spans 0.17 m
@@ -52,6 +57,36 @@ def test_walker_succeeds_on_flat_and_narrow_gaps_and_fails_on_wide_gaps(smoke_te
     recs = rollout(flat.env, ScriptedWalker(flat.env), flat.cells, 1, 0)
     assert len(recs) == 4 and all(x["success"] for x in recs)
     assert {(x["terrain_type"], x["row"]) for x in recs} == {("flat_0", 0), ("flat_0", 1), ("flat_1", 0), ("flat_1", 1)}
+
+
+def test_default_success_is_a_traversal_to_the_first_goal(smoke_terrain) -> None:
+    p = Protocol(episodes=1, episode_length_s=5.0, num_envs=2, types=("gaps_crossing",))
+    assert p.goals == 1
+    run = make_eval_env(_env_cfg(**smoke_terrain), p, {"level": 0.0}, nthread=1)
+    assert run.env.tiles.num_goals.tolist() == [1] * len(run.env.tiles.num_goals)
+    recs = rollout(run.env, ScriptedWalker(run.env, speed=0.8), run.cells, 1, 0)
+    row0 = [x for x in recs if x["row"] == 0]
+    assert row0 and all(x["success"] and x["goals_reached"] == 1 and x["num_goals"] == 1 for x in row0)
+    assert all(1.0 < x["time_to_goal"] < 5.0 for x in row0)  # 1.775 m at <= 0.8 m/s
+
+
+def test_goal_paths_and_a_protocol_no_policy_could_meet_is_flagged(smoke_terrain) -> None:
+    tiles = load_tiles(smoke_terrain["tiles"])
+    assert int(tiles.num_goals.min()) == 4
+    # spawn at the centre of a 4 m tile, goals 1.775 m out at +x, +y, -x, -y: legs 1.775 and 3 x 2.51 m
+    legs = 1.775 + 3 * 1.775 * math.sqrt(2)
+    path = tiles.min_goal_path(0.4)
+    assert torch.allclose(path, torch.full_like(path, legs - 0.4 - 3 * 0.8), atol=1e-3)
+    one = tiles.first_goals(1)
+    assert torch.allclose(one.min_goal_path(0.4), torch.full_like(path, 1.775 - 0.4), atol=1e-3)
+    assert torch.equal(one.goals[:, 0], tiles.goals[:, 0]) and torch.equal(one.goals[:, 3], tiles.goals[:, 0])
+    assert torch.equal(tiles.first_goals(9).goals, tiles.goals)  # more than a tile has: all of its own
+    # the 4-goal loop needs >= 6.5 m / 0.8 m/s = 8.1 s: in 5 s success is 0 by construction, and says so
+    with pytest.warns(UnreachableGoalWarning, match=r"protocol.goals: 4 goal\(s\) on the gaps_crossing row 0 .* 6\.5 m"):
+        make_eval_env(_env_cfg(**smoke_terrain), Protocol(episode_length_s=5.0, goals=4, types=("gaps_crossing",)),
+                      {"level": 0.0}, 1)
+    with pytest.raises(ValueError, match="goals: must be >= 1"):
+        Protocol(goals=0)
 
 
 def test_zero_policy_falls_and_scores_no_success() -> None:

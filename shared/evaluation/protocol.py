@@ -4,8 +4,9 @@ Its own ``ParkourEnv`` (curriculum off, no standing episodes, depth noise from i
 so evaluating never moves a training env's curriculum or metrics. Episodes run in waves of
 ``num_envs``: every env of a wave is put on its cell's tile, the env generator is seeded with
 ``seed + wave`` and the whole batch restarts; each env's first episode is followed until it ends
-(termination or timeout) and the next wave starts. Success: the tile's last goal reached within the
-goal radius before the timeout with no termination (the env's own rule).
+(termination or timeout) and the next wave starts. Success: the protocol's last goal (by default the
+first of the tile's sequence, a traversal across the tile) reached within the goal radius before the
+timeout with no termination (the env's own rule on a tile table cut to ``protocol.goals``).
 
 Per-episode metrics come from the env's ``step_observer`` (the state after the step, before the
 env resets the ones that ended), so the last step of an episode is counted too.
@@ -15,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import math
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -45,6 +47,10 @@ PATH_EVERY = 5
 """Base xy is kept every this many control steps (10 Hz) for the trajectory plots."""
 
 
+
+
+class UnreachableGoalWarning(UserWarning):
+    """The protocol's goals cannot be walked within its timeout at the top commanded speed."""
 
 
 @dataclass
@@ -239,8 +245,30 @@ def make_eval_env(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str, 
     else:
         tiles = load_tiles(tc.tiles)
     cells = grid_cells(tiles, protocol)
+    _check_reachable(tiles.first_goals(protocol.goals), cells, protocol, cfg)
     n = min(protocol.num_envs, len(cells) * protocol.episodes)
-    return EvalRun(ParkourEnv(eval_env_config(env_cfg, protocol, noise, n, nthread)), cells)
+    env = ParkourEnv(eval_env_config(env_cfg, protocol, noise, n, nthread))
+    env.tiles = env.tiles.first_goals(protocol.goals)  # success, goal commands and records all read env.tiles
+    return EvalRun(env, cells)
+
+
+def _check_reachable(tiles: TileTable, cells: list[Cell], protocol: Protocol, cfg: EnvConfig) -> None:
+    """Warn when no policy could succeed: the goals too far for the timeout at the top commanded speed.
+
+    A warning, not an error: short episodes are how smoke runs and tests exercise the harness, and they
+    still measure survival, tracking and distance; a full run's success of 0 by construction is the trap.
+    """
+    speed = cfg.commands.lin_vel_x[1]  # goal mode's top commanded forward speed
+    path = tiles.min_goal_path(cfg.commands.goal_radius)
+    for c in cells:
+        need = float(path[c.tile]) / speed
+        if need > protocol.episode_length_s:
+            warnings.warn(
+                f"distill_eval.protocol.goals: {int(tiles.num_goals[c.tile])} goal(s) on the {c.type} row {c.row} "
+                f"tile are at least a {float(path[c.tile]):.1f} m walk, {need:.1f} s at the top commanded "
+                f"{speed:g} m/s, beyond episode_length_s {protocol.episode_length_s:g}: no policy can succeed "
+                "there, so its success is 0 by construction", UnreachableGoalWarning, stacklevel=3)
+            return
 
 
 def protocol_dict(p: Protocol) -> dict[str, Any]:

@@ -24,9 +24,15 @@ class Protocol:
     """Envs stepped together (episodes of a wave)."""
     seed: int = 0
     """Seed of wave 0 (wave w uses seed + w)."""
+    goals: int = 1
+    """Goals of the tile's sequence an episode must reach for success (a tile with fewer needs all of its own).
+    1 is a traversal: from the spawn across the tile's feature to the goal ahead (3.775 m on the 8 m tiles).
+    The whole 4-goal loop of an 8 m tile is 19.8 m, more than 20 s at the top commanded 0.8 m/s: the
+    harness refuses a count that no policy could reach in ``episode_length_s``."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
         require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
+        require(self.goals >= 1, "goals", f"must be >= 1, got {self.goals}")
         require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")
         require(all(r >= 0 for r in self.rows), "rows", f"must be >= 0, got {list(self.rows)}")

@@ -55,6 +55,25 @@ class TileTable:
         """Number of type columns."""
         return int(self.grid.shape[1])
 
+    def first_goals(self, k: int) -> TileTable:
+        """The same tiles with each goal sequence cut to its first ``k`` goals (padding repeats the last kept)."""
+        if k < 1:
+            raise ValueError(f"goals: must be >= 1, got {k}")
+        num = self.num_goals.clamp(max=k)
+        index = torch.arange(self.goals.shape[1], device=num.device)[None, :].minimum(num[:, None] - 1)  # [T, G]
+        goals = torch.gather(self.goals, 1, index[..., None].expand(-1, -1, 3))
+        return TileTable(**{**vars(self), "goals": goals, "num_goals": num})
+
+    def min_goal_path(self, radius: float) -> torch.Tensor:
+        """[T] shortest walk (m) from the spawn to within ``radius`` of each goal in turn, for every tile."""
+        points = torch.cat([self.spawn[:, None, :2], self.goals[:, :, :2]], dim=1)  # [T, 1 + G, 2]
+        legs = (points[:, 1:] - points[:, :-1]).norm(dim=-1)  # [T, G]; padded goals add 0-length legs
+        real = torch.arange(legs.shape[1], device=legs.device)[None, :] < self.num_goals[:, None]
+        # the first leg starts at the spawn and ends on the radius; later legs may start and end on one
+        slack = torch.full_like(legs, 2 * radius)
+        slack[:, 0] = radius
+        return ((legs - slack).clamp(min=0) * real).sum(-1)
+
     def to(self, device: torch.device | str) -> TileTable:
         """The same table on another device."""
         return TileTable(**{k: (v.to(device) if isinstance(v, torch.Tensor) else v) for k, v in vars(self).items()})
