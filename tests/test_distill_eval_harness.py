@@ -12,8 +12,8 @@ from smoke_terrain import bake_smoke_terrain
 
 from shared.config import build
 from shared.evaluation import Protocol, make_eval_env, parse_setting, rollout
-from shared.evaluation.protocol import UnreachableGoalWarning
 from shared.evaluation.policies import OnnxPolicy, TorchPolicy
+from shared.evaluation.protocol import UnreachableGoalWarning
 from shared.models import ParkourFormerActor, export_onnx
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.tiles import load_tiles
