@@ -97,6 +97,12 @@ def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terra
     _, _, _, value, low, high, count = line.split(",")
     assert int(count) == n == 4 and float(value) == pytest.approx(100 * k / n)
     assert float(low) == pytest.approx(100 * lo, rel=1e-5) and float(high) == pytest.approx(100 * hi, rel=1e-5)
+    # success by difficulty row, labelled with the row's difficulty (smoke: 2 rows, d 0 and 1)
+    assert "## Success rate (%) per difficulty row (`train`): mlp_pt" in md and "| row 1 (d 1.00) |" in md
+    line = next(r for r in csv_rows if r.startswith("row_success:mlp_pt,row 1 (d 1.00),gaps_crossing,"))
+    sel1 = [r for r in sel if r["row"] == 1]
+    _, _, _, value, _, _, count = line.split(",")
+    assert int(count) == len(sel1) == 2 and float(value) == pytest.approx(100 * sum(r["success"] for r in sel1) / 2)
     for png in ("success_heatmap.png", "noise_sweep.png", "trajectories.png"):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
     topics = {}

@@ -120,6 +120,11 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
         parts += ["\n## Table 3: ablations, success rate (%)\n", tables.markdown(t3, [*types, "mean"], [*types, "Mean"])]
         sections.append(("table3_ablation_success", t3, [*types, "mean"]))
     for m in models:
+        rt = tables.row_table(table, m, noise, types)
+        parts += [f"\n## Success rate (%) per difficulty row (`{noise}`): {m}\n",
+                  tables.markdown(rt, [*types, "mean"], [*types, "Mean"], first="Row")]
+        sections.append((f"row_success:{m}", rt, [*types, "mean"]))
+    for m in models:
         nt = tables.noise_table(table, m, list(cfg.noise), types)
         parts += [f"\n## Success rate (%) per depth-noise setting: {m}\n",
                   tables.markdown(nt, [*types, "mean"], [*types, "Mean"], first="Noise")]

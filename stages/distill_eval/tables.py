@@ -85,6 +85,18 @@ def noise_table(table: pa.Table, model: str, settings: list[str], types: list[st
     return out
 
 
+def row_table(table: pa.Table, model: str, noise: str, types: list[str]) -> list[dict]:
+    """Success % per difficulty row (rows, labelled with the difficulty) and terrain type for one model."""
+    rows = [r for r in _rows(table) if r["noise"] == noise and r["model"] == model]
+    out = []
+    for row in sorted({r["row"] for r in rows}):
+        mine = [r for r in rows if r["row"] == row]
+        rec = success_table(pa.Table.from_pylist(mine), [model], noise, types)[0]
+        rec["model"] = f"row {row} (d {min(r['difficulty'] for r in mine):.2f})"
+        out.append(rec)
+    return out
+
+
 def _fmt(cell: dict, digits: int = 1, scale: float = 1.0) -> str:
     if cell["n"] == 0 or math.isnan(cell["value"]):
         return "n/a (0)"
