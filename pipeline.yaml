@@ -52,10 +52,11 @@ stages:
       no_future:
         model: {actor_kwargs: {prediction_head: false}}
         amp: {window_future: false}
-      # The privileged teacher of the distill stage: reads the height scan, renders no depth. MLP is
-      # provisional, on the update throughput of benchmarks/ppo_update.py (MLP 4,126 samples/s vs
-      # ParkourFormer 3,009 on 2 cores); benchmarks/teacher_choice.py measures learning per wall-clock
-      # second of every actor on this observation and is what the choice should rest on.
+      # The privileged teacher of the distill stage: reads the height scan, renders no depth. MLP: with
+      # cpu_long's gait config from scratch, MLP and ParkourFormer teachers were about even per wall-clock
+      # second over 34 min (4.6 against 6.8 s per iteration; ParkourFormer ahead per iteration from 250:
+      # distill_eval README, "A teacher with the walking config"); benchmarks/teacher_choice.py ranks
+      # every actor by learning per wall-clock second on this observation.
       teacher:
         model: {actor: mlp, perception: height_scan}
         env: {depth: {enabled: false}}
