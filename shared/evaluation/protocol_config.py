@@ -27,8 +27,8 @@ class Protocol:
     goals: int = 1
     """Goals of the tile's sequence an episode must reach for success (a tile with fewer needs all of its own).
     1 is a traversal: from the spawn across the tile's feature to the goal ahead (3.775 m on the 8 m tiles).
-    The whole 4-goal loop of an 8 m tile is 19.8 m, more than 20 s at the top commanded 0.8 m/s: the
-    harness refuses a count that no policy could reach in ``episode_length_s``."""
+    The whole 4-goal loop of an 8 m tile is at least 17.0 m, 21.2 s at the top commanded 0.8 m/s: the
+    harness warns (``UnreachableGoalWarning``) when no policy could reach the count in ``episode_length_s``."""
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
