@@ -245,10 +245,11 @@ def make_eval_env(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str, 
     else:
         tiles = load_tiles(tc.tiles)
     cells = grid_cells(tiles, protocol)
-    _check_reachable(tiles.first_goals(protocol.goals), cells, protocol, cfg)
+    counted = tiles.first_goals(protocol.goals)
+    _check_reachable(counted, cells, protocol, cfg)
     n = min(protocol.num_envs, len(cells) * protocol.episodes)
     env = ParkourEnv(eval_env_config(env_cfg, protocol, noise, n, nthread))
-    env.tiles = env.tiles.first_goals(protocol.goals)  # success, goal commands and records all read env.tiles
+    env.tiles = counted.to(env.device)  # the env's own table, cut: success, goal commands and records read it
     return EvalRun(env, cells)
 
 

@@ -48,17 +48,18 @@ def _rows(table: pa.Table) -> list[dict]:
 def success_table(table: pa.Table, models: list[str], noise: str, types: list[str]) -> list[dict]:
     """One record per model: success % per type and over all episodes, with Wilson bounds and counts."""
     rows = [r for r in _rows(table) if r["noise"] == noise]
-    out = []
-    for m in models:
-        rec: dict = {"model": m}
-        mine = [r for r in rows if r["model"] == m]
-        for t in [*types, "mean"]:
-            sel = mine if t == "mean" else [r for r in mine if r["terrain_type"] == t]
-            k, n = sum(r["success"] for r in sel), len(sel)
-            lo, hi = wilson(k, n)
-            rec[t] = {"value": 100.0 * k / n if n else math.nan, "low": 100 * lo, "high": 100 * hi, "n": n}
-        out.append(rec)
-    return out
+    return [_success_record(m, [r for r in rows if r["model"] == m], types) for m in models]
+
+
+def _success_record(label: str, episodes: list[dict], types: list[str]) -> dict:
+    """Success % of ``episodes`` per type and over all of them, with Wilson bounds and counts."""
+    rec: dict = {"model": label}
+    for t in [*types, "mean"]:
+        sel = episodes if t == "mean" else [r for r in episodes if r["terrain_type"] == t]
+        k, n = sum(r["success"] for r in sel), len(sel)
+        lo, hi = wilson(k, n)
+        rec[t] = {"value": 100.0 * k / n if n else math.nan, "low": 100 * lo, "high": 100 * hi, "n": n}
+    return rec
 
 
 def metric_table(table: pa.Table, models: list[str], noise: str) -> list[dict]:
@@ -91,9 +92,7 @@ def row_table(table: pa.Table, model: str, noise: str, types: list[str]) -> list
     out = []
     for row in sorted({r["row"] for r in rows}):
         mine = [r for r in rows if r["row"] == row]
-        rec = success_table(pa.Table.from_pylist(mine), [model], noise, types)[0]
-        rec["model"] = f"row {row} (d {min(r['difficulty'] for r in mine):.2f})"
-        out.append(rec)
+        out.append(_success_record(f"row {row} (d {min(r['difficulty'] for r in mine):.2f})", mine, types))
     return out
 
 
