@@ -8,6 +8,7 @@ Both carry train's deploy metadata (shared.g1), optionally in a permuted joint o
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -83,10 +84,11 @@ def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: l
     model = LinearPolicy(w, b, depth).eval()
     inputs = (torch.zeros(1, policy_obs.HISTORY, dim),) + ((torch.zeros(1, 1, 18, 32),) if depth else ())
     names = ["history", "depth"] if depth else ["history"]
-    batch = torch.export.Dim("batch", min=1, max=1024)
     path.parent.mkdir(parents=True, exist_ok=True)
-    torch.onnx.export(model, inputs, str(path), input_names=names, output_names=["actions"], opset_version=18,
-                      dynamo=True, external_data=False, dynamic_shapes=tuple({0: batch} for _ in inputs), verbose=False)
+    with warnings.catch_warnings():  # the TorchScript exporter, as shared/models/onnx_export.py (why: there)
+        warnings.simplefilter("ignore", DeprecationWarning)
+        torch.onnx.export(model, inputs, str(path), input_names=names, output_names=["actions"], opset_version=18,
+                          dynamo=False, dynamic_axes={n: {0: "batch"} for n in [*names, "actions"]}, verbose=False)
     proto = onnx.load(str(path))
     for k, v in g1_metadata(order, gait_clock, gait_reference).items():
         p = proto.metadata_props.add()

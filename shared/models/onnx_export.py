@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import copy
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -104,21 +105,23 @@ def export_onnx(model: PolicyModel, path: str | Path, metadata: dict[str, Any] |
     path.parent.mkdir(parents=True, exist_ok=True)
     wrapper = model.as_onnx().cpu().eval()
     inputs = wrapper.get_dummy_inputs()
-    batch = torch.export.Dim("batch", min=1, max=65536)
-    dynamic_shapes = tuple({0: batch} for _ in inputs)
     tmp = path.with_name(path.name + ".tmp")
-    torch.onnx.export(
-        wrapper,
-        inputs,
-        str(tmp),
-        input_names=wrapper.input_names,
-        output_names=wrapper.output_names,
-        opset_version=18,
-        dynamo=True,
-        external_data=False,
-        dynamic_shapes=dynamic_shapes,
-        verbose=False,
-    )
+    # The TorchScript exporter, not dynamo's: on these graphs it takes 0.05-0.4 s against 2-6.5 s (plus
+    # ~5 s importing onnxscript on first use), and every stage run and test exports; both match torch to
+    # < 1e-6 (tests/test_train_models.py). torch is pinned (2.13), where it is deprecated, not removed.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # the exporter's own notices, scoped to this call
+        torch.onnx.export(
+            wrapper,
+            inputs,
+            str(tmp),
+            input_names=wrapper.input_names,
+            output_names=wrapper.output_names,
+            opset_version=18,
+            dynamo=False,
+            dynamic_axes={name: {0: "batch"} for name in [*wrapper.input_names, *wrapper.output_names]},
+            verbose=False,
+        )
     proto = onnx.load(str(tmp))
     entries = {**model.onnx_metadata(), "inputs": ", ".join(wrapper.input_names),
                "outputs": ", ".join(wrapper.output_names), **(metadata or {})}
