@@ -18,8 +18,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[pipeline,dev,gpu]'
 	touch $(STAMP)
 
+# Two workers, one test module each at a time (a module's fixtures are built once; tests/conftest.py starts
+# the long pipeline modules first): much of the suite is single-threaded imports and subprocess starts.
+# With the TorchScript ONNX export, 390 s on 2 cores against 901 s for one worker and dynamo's export.
 test: $(STAMP)
-	$(BIN)/python -m pytest -q --durations=15
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile --durations=15
 
 run: $(STAMP)
 	$(BIN)/pipeline run --profile cpu
