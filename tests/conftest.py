@@ -10,8 +10,13 @@ from __future__ import annotations
 import pytest
 
 
+def _module(item: pytest.Item) -> str | None:
+    """The dotted name of the item's test module (None for items outside one)."""
+    module = getattr(item, "module", None)
+    return module.__name__ if module is not None else None
+
+
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """Stable sort: items of modules with a ``slow`` test first, in their collected order otherwise."""
-    slow_modules = {item.module.__name__ for item in items if item.get_closest_marker("slow") is not None
-                    and getattr(item, "module", None) is not None}
-    items.sort(key=lambda item: getattr(item, "module", None) is None or item.module.__name__ not in slow_modules)
+    slow = {_module(item) for item in items if item.get_closest_marker("slow") is not None} - {None}
+    items.sort(key=lambda item: _module(item) not in slow)
