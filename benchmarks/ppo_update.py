@@ -1,4 +1,5 @@
-"""PPO + AMP + prediction update throughput: ParkourFormer vs the 1-MLP baseline on the same batch.
+"""PPO + AMP + prediction update throughput: ParkourFormer vs the 1-MLP baseline on the same batch,
+each also with the left-right mirror augmentation (``symmetry.augmentation``, stages/train/symmetry.py).
 
 Both algorithms get the same rollout (observations, rewards, dones, amp_terminal drawn from one
 seed, in the train env's observation shapes) and run JointPPO.update with the same settings
@@ -9,6 +10,8 @@ time: on a shared 2-core host, contention only ever adds time.
 Writes artifacts/bench/ppo_update.json:
     parkourformer_update_samples_per_s, mlp_update_samples_per_s   (rollout samples x epochs / s)
     ratio_parkourformer_vs_mlp_cost                                (ParkourFormer time / MLP time; target <= 3)
+    {parkourformer,mlp}_symmetry_update_s, ratio_{parkourformer,mlp}_symmetry_vs_plain_cost
+                                         (the mirrored mini-batches double the actor/critic passes, not D's)
 """
 
 from __future__ import annotations
@@ -35,6 +38,8 @@ ACTORS = {
     "parkourformer": "shared.models.parkourformer:ParkourFormerActor",
     "mlp": "shared.models.baselines:MLPActor",
 }
+VARIANTS = {**{name: (name, False) for name in ACTORS}, **{f"{name}_symmetry": (name, True) for name in ACTORS}}
+"""Timed variant -> (actor, mirror augmentation)."""
 
 
 def periodic_motions(clips: int = 8, frames: int = 250, dt: float = 0.02) -> pa.Table:
@@ -66,7 +71,7 @@ def make_obs(num_envs: int, g: torch.Generator) -> TensorDict:
     }, batch_size=[num_envs])
 
 
-def build(actor: str, num_envs: int, steps: int, motions) -> JointPPO:
+def build(actor: str, num_envs: int, steps: int, motions, symmetry: bool = False) -> JointPPO:
     """JointPPO exactly as rsl-rl's runner builds it from a train_cfg."""
     cfg = {
         "num_steps_per_env": steps,
@@ -78,7 +83,13 @@ def build(actor: str, num_envs: int, steps: int, motions) -> JointPPO:
         "critic": {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": [512, 256, 128], "obs_normalization": True},
         "multi_gpu": None,
     }
-    env = types.SimpleNamespace(num_envs=num_envs, num_actions=29)
+    # what the mirror function reads of the env: no gait clock, the 17 x 11 height-scan grid
+    env = types.SimpleNamespace(num_envs=num_envs, num_actions=29, cfg=types.SimpleNamespace(
+        gait=types.SimpleNamespace(clock=False),
+        observations=types.SimpleNamespace(height_scan=types.SimpleNamespace(grid_shape=(17, 11)))))
+    if symmetry:
+        cfg["algorithm"]["symmetry_cfg"] = {"use_data_augmentation": True,
+                                            "data_augmentation_func": "stages.train.symmetry:augment"}
     obs = make_obs(num_envs, torch.Generator().manual_seed(0))
     # construct_algorithm takes the motions through the algorithm kwargs
     cfg["algorithm"]["reference_motions"] = motions
@@ -126,8 +137,8 @@ def main() -> None:
     motions = load_reference_motions(source, window=10, frame_dt=0.02)
 
     torch.manual_seed(0)
-    algs = {name: build(name, args.envs, args.steps, motions) for name in ACTORS}
-    times: dict[str, list[float]] = {name: [] for name in ACTORS}
+    algs = {name: build(actor, args.envs, args.steps, motions, sym) for name, (actor, sym) in VARIANTS.items()}
+    times: dict[str, list[float]] = {name: [] for name in VARIANTS}
     for alg in algs.values():  # warm-up (allocator, thread pool)
         timed_update(alg, args.envs, args.steps, seed=99)
     for rep in range(args.repeats):
@@ -148,6 +159,9 @@ def main() -> None:
         "mlp_update_samples_per_s": round(samples / best["mlp"], 1),
         "ratio_parkourformer_vs_mlp_cost": round(best["parkourformer"] / best["mlp"], 3),
     }
+    for name in ACTORS:
+        result[f"{name}_symmetry_update_s"] = round(best[f"{name}_symmetry"], 4)
+        result[f"ratio_{name}_symmetry_vs_plain_cost"] = round(best[f"{name}_symmetry"] / best[name], 3)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=2) + "\n")
     print(json.dumps(result, indent=2))

@@ -547,3 +547,61 @@ def test_without_future_prediction_d_sees_the_real_states_only(motion_file):
     losses = alg.update()
     assert "prediction" not in losses and "prediction_generator" not in losses
     assert all(np.isfinite(v) for v in losses.values()), losses
+
+
+# ------------------------------------------------------------------ left-right symmetry (stages/train/symmetry.py)
+SYM_ENV = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=29, cfg=types.SimpleNamespace(
+    gait=types.SimpleNamespace(clock=False),
+    observations=types.SimpleNamespace(height_scan=types.SimpleNamespace(grid_shape=(3, 11)))))
+"""A VecEnv as the mirror function reads it: no gait clock, a 3 x 11 height-scan grid (make_obs)."""
+
+
+def symmetry_cfg(augmentation: bool, mirror_coef: float) -> dict:
+    return {"use_data_augmentation": augmentation, "use_mirror_loss": mirror_coef > 0,
+            "mirror_loss_coeff": mirror_coef, "data_augmentation_func": "stages.train.symmetry:augment"}
+
+
+@pytest.mark.parametrize("class_name", [
+    "shared.models.parkourformer:ParkourFormerActor",
+    "shared.models.baselines:MLPActor",
+])
+def test_symmetry_augmentation_update(class_name, motion_file):
+    """Mirrored samples join the PPO loss (the normalisers see 2x the rollout); L_pred and D keep working."""
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), SYM_ENV, runner_cfg(
+        class_name, motion_file, symmetry_cfg=symmetry_cfg(True, 0.5)), "cpu")
+    assert alg.symmetry is not None and alg.symmetry.env is SYM_ENV
+    rollout(alg)
+    losses = alg.update()
+    assert all(np.isfinite(v) for v in losses.values()), losses
+    assert losses["symmetry"] > 0 and ("prediction" in losses) == alg.predicts
+    assert int(alg.critic.obs_normalizer.count) == 2 * STEPS * NUM_ENVS
+
+
+def test_mirror_loss_makes_the_actor_equivariant(motion_file):
+    """With the mirror loss alone, |pi(M o) - M pi(o)|^2 falls over updates; logged but inert at weight 0."""
+    def symmetry_losses(coef: float) -> list[float]:
+        torch.manual_seed(0)
+        alg = JointPPO.construct_algorithm(make_obs(0), SYM_ENV, runner_cfg(
+            "shared.models.baselines:MLPActor", motion_file, symmetry_cfg=symmetry_cfg(False, coef)), "cpu")
+        out = []
+        for k in range(6):
+            rollout(alg, seed=k)
+            out.append(alg.update()["symmetry"])
+        assert int(alg.critic.obs_normalizer.count) == 6 * STEPS * NUM_ENVS  # no augmentation: the rollout only
+        return out
+
+    trained, logged = symmetry_losses(20.0), symmetry_losses(0.0)
+    assert trained[-1] < 0.5 * trained[0], trained
+    assert trained[-1] < 0.5 * logged[-1], (trained, logged)
+
+
+def test_symmetry_is_off_by_default_and_in_the_train_config():
+    from stages.train.config import TrainConfig
+
+    assert TrainConfig().rsl_rl_cfg("m.parquet", "cpu")["algorithm"]["symmetry_cfg"] is None
+    cfg = build(TrainConfig, {"symmetry": {"augmentation": True}}, "train")
+    sym = cfg.rsl_rl_cfg("m.parquet", "cpu")["algorithm"]["symmetry_cfg"]
+    assert sym == symmetry_cfg(True, 0.0)
+    with pytest.raises(ConfigError, match="mirror_loss_coef"):
+        build(TrainConfig, {"symmetry": {"mirror_loss_coef": -1.0}}, "train")

@@ -52,6 +52,31 @@ class PPOConfig:
 
 
 @dataclass
+class SymmetryConfig:
+    """Left-right mirror symmetry of the policy (``stages/train/symmetry.py``, rsl-rl's ``Symmetry``)."""
+
+    augmentation: bool = False
+    """Append the mirrored samples to every PPO mini-batch (surrogate and value loss)."""
+    mirror_loss_coef: float = 0.0
+    """Weight of the mirror loss |pi(M o) - M pi(o)|^2 on the mean action (0: logged only when on)."""
+
+    def __post_init__(self) -> None:
+        require(self.mirror_loss_coef >= 0, "mirror_loss_coef", f"must be >= 0, got {self.mirror_loss_coef}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the mirror takes part in the update at all."""
+        return self.augmentation or self.mirror_loss_coef > 0
+
+    def rsl_rl_cfg(self) -> dict[str, Any] | None:
+        """rsl-rl's ``symmetry_cfg`` (None when off)."""
+        if not self.enabled:
+            return None
+        return {"use_data_augmentation": self.augmentation, "use_mirror_loss": self.mirror_loss_coef > 0,
+                "mirror_loss_coeff": self.mirror_loss_coef, "data_augmentation_func": "stages.train.symmetry:augment"}
+
+
+@dataclass
 class ModelConfig:
     """Which actor (Table 1) with which switches (Table 3), and the critic."""
 
@@ -152,6 +177,7 @@ class TrainConfig:
     """Highest difficulty row to train on (None: all rows); the curriculum moves within rows 0..max_row."""
     env: EnvConfig = field(default_factory=EnvConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    symmetry: SymmetryConfig = field(default_factory=SymmetryConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     prediction: PredictionConfig = field(default_factory=PredictionConfig)
     amp: AmpConfig = field(default_factory=AmpConfig)
@@ -197,7 +223,8 @@ class TrainConfig:
             "obs_groups": {"actor": actor_obs,
                            "critic": ["critic", "height_scan"], "amp": ["amp"]},
             "algorithm": {"class_name": "stages.train.algorithms.joint_ppo:JointPPO", **ppo,
-                          "prediction_cfg": to_dict(self.prediction), "amp_cfg": amp},
+                          "prediction_cfg": to_dict(self.prediction), "amp_cfg": amp,
+                          "symmetry_cfg": self.symmetry.rsl_rl_cfg()},
             "actor": {"class_name": ACTORS[self.model.actor],
                       "distribution_cfg": {"class_name": "GaussianDistribution",
                                            "init_std": self.model.init_noise_std, "std_type": "scalar"},

@@ -29,6 +29,11 @@ policy window is added to the task reward as ``amp_cfg.style_reward_weight * amp
 no prediction head (Table 1 baselines) use the real next two states of the rollout instead (frames
 past an episode/rollout end hold the last valid state, and such windows are left out of D's loss).
 
+Symmetry (``symmetry_cfg``, rsl-rl's ``Symmetry`` with ``stages.train.symmetry:augment``): every
+mini-batch gains its left-right mirror for the surrogate and the value loss, and/or the mirror loss
+|pi(M o) - M pi(o)|^2 on the mean action; L_pred, the generator term and D use the rollout's own
+samples only. With augmentation the observation normalisers also see the mirrored rollout.
+
 Multi-GPU (torchrun, rsl-rl's ``multi_gpu_cfg``): actor, critic and discriminator gradients are
 all-reduced in rsl-rl's buckets every mini-batch (the prediction head is part of the actor);
 ``broadcast_parameters`` also broadcasts the discriminator.
@@ -43,6 +48,7 @@ from itertools import chain
 import torch
 import torch.nn as nn
 from rsl_rl.algorithms import PPO
+from rsl_rl.extensions import resolve_symmetry_config
 from rsl_rl.env import VecEnv
 from rsl_rl.utils import reduce_gradients_in_buckets, resolve_class, resolve_obs_groups
 from tensordict import TensorDict
@@ -90,8 +96,8 @@ class JointPPO(PPO):
         **ppo_kwargs,
     ) -> None:
         """rsl-rl PPO kwargs plus ``prediction_cfg`` / ``amp_cfg`` (validated) and optional in-memory motions."""
-        if ppo_kwargs.get("rnd_cfg") or ppo_kwargs.get("symmetry_cfg"):
-            raise ValueError("JointPPO: rnd_cfg and symmetry_cfg are not supported (predictions have no mirror)")
+        if ppo_kwargs.get("rnd_cfg"):
+            raise ValueError("JointPPO: rnd_cfg is not supported")
         if getattr(actor, "is_recurrent", False) or getattr(critic, "is_recurrent", False):
             raise ValueError("JointPPO: recurrent models are not supported (the policy history is explicit)")
         if not isinstance(storage, AmpRolloutStorage):
@@ -206,10 +212,15 @@ class JointPPO(PPO):
         num_updates = 0
 
         for batch in generator:
-            batch_size = batch.observations.batch_size[0]
+            batch_size = batch.observations.batch_size[0]  # B: the rollout's own samples
             if self.normalize_advantage_per_mini_batch:
                 with torch.no_grad():
                     batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+            if self.symmetry:
+                # rsl-rl's mirror augmentation: observations/actions [2B], the rest repeated. The surrogate and
+                # the value loss see both halves; the prediction loss, D and the KL see the rollout's B only
+                # (predictions of mirrored states have no mirrored targets stored).
+                self.symmetry.augment_batch(batch, batch_size)
 
             with torch.amp.autocast(  # type: ignore[attr-defined]
                 device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
@@ -217,9 +228,9 @@ class JointPPO(PPO):
                 self.actor(batch.observations, stochastic_output=True)
                 actions_log_prob = self.actor.get_output_log_prob(batch.actions)
                 values = self.critic(batch.observations)
-                distribution_params = self.actor.output_distribution_params
-                entropy = self.actor.output_entropy
-                predicted = self.actor.predicted_states if self.predicts else None
+                distribution_params = tuple(p[:batch_size] for p in self.actor.output_distribution_params)
+                entropy = self.actor.output_entropy[:batch_size]
+                predicted = self.actor.predicted_states[:batch_size] if self.predicts else None
 
                 if self.desired_kl is not None and self.schedule == "adaptive":
                     self._adapt_learning_rate(batch.old_distribution_params, distribution_params)
@@ -237,13 +248,18 @@ class JointPPO(PPO):
                 else:
                     value_loss = (batch.returns - values).pow(2).mean()
                 loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
+                symmetry_loss = None
+                if self.symmetry:  # |pi(M o) - M pi(o)|^2 of the mean action: in the loss, or logged only
+                    symmetry_loss = self.symmetry.compute_loss(self.actor, batch, batch_size)
+                    if self.symmetry.use_mirror_loss:
+                        loss = loss + self.symmetry.mirror_loss_coeff * symmetry_loss
 
             # Prediction loss and AMP in float32 (the gradient penalty needs a double backward).
-            history = batch.observations[st.amp_group].reshape(batch_size, st.history_frames, st.state_dim)
+            history = batch.observations[st.amp_group][:batch_size].reshape(batch_size, st.history_frames, st.state_dim)
             if predicted is not None:
                 predicted = predicted.float()
                 pred_loss = prediction_loss(
-                    predicted, batch.prediction_targets, batch.prediction_mask, batch.advantages,
+                    predicted, batch.prediction_targets, batch.prediction_mask, batch.advantages[:batch_size],
                     pc.negative_advantage_weight, self.prediction_scale,
                 )
                 if pc.loss_coef > 0:
@@ -298,8 +314,12 @@ class JointPPO(PPO):
                 sums["prediction"] += pred_loss.item()
             if generator_loss is not None:
                 sums["prediction_generator"] += generator_loss.item()
+            if symmetry_loss is not None:
+                sums["symmetry"] += symmetry_loss.item()
 
         obs = st.observations.flatten(0, 1)
+        if self.symmetry and self.symmetry.use_data_augmentation:
+            obs, _ = self.symmetry.data_augmentation_func(env=self.symmetry.env, obs=obs, actions=None)
         self.actor.update_normalization(obs)
         self.critic.update_normalization(obs)
         st.clear()
@@ -397,10 +417,10 @@ class JointPPO(PPO):
         amp_groups = cfg["obs_groups"]["amp"]
         if len(amp_groups) != 1:
             raise ValueError(f"obs_groups['amp']: exactly one group of AMP histories, got {amp_groups}")
-        for key in ("rnd_cfg", "symmetry_cfg"):
-            if alg_cfg.get(key) is not None:
-                raise ValueError(f"algorithm.{key}: not supported by JointPPO")
-            alg_cfg.pop(key, None)
+        if alg_cfg.get("rnd_cfg") is not None:
+            raise ValueError("algorithm.rnd_cfg: not supported by JointPPO")
+        alg_cfg.pop("rnd_cfg", None)
+        alg_cfg = resolve_symmetry_config(alg_cfg, env)  # hands the env to the mirror function
 
         if alg_cfg.pop("share_cnn_encoders", None):
             raise ValueError("algorithm.share_cnn_encoders: not supported (the actors own their depth encoder)")
