@@ -48,8 +48,8 @@ from itertools import chain
 import torch
 import torch.nn as nn
 from rsl_rl.algorithms import PPO
-from rsl_rl.extensions import resolve_symmetry_config
 from rsl_rl.env import VecEnv
+from rsl_rl.extensions import resolve_symmetry_config
 from rsl_rl.utils import reduce_gradients_in_buckets, resolve_class, resolve_obs_groups
 from tensordict import TensorDict
 
