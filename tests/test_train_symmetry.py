@@ -136,3 +136,34 @@ def test_augment_stacks_originals_then_mirrors() -> None:
     assert torch.equal(obs2["policy"][:2], obs["policy"]) and torch.equal(a2[:2], a)
     assert torch.equal(a2[2:], mirror_for_env(env).actions(a))
     assert augment(env, None, a)[0] is None and augment(env, obs, None)[1] is None
+
+
+# ------------------------------------------------------------------ the turn probe (stages/train/turn_probe.py)
+def test_turn_probe_holds_each_command_and_measures_heading() -> None:
+    from stages.train.turn_probe import _with_command, probe
+
+    class Hold(torch.nn.Module):
+        """Zero residual actions (the default pose under PD) that also record the commands they see."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.seen: list[torch.Tensor] = []
+
+        def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
+            frames = obs["policy"].reshape(len(obs["policy"]), pobs.HISTORY, -1)
+            self.seen.append(frames[:, :, pobs.SLICES["velocity_command"]].clone())
+            return torch.zeros(len(frames), 29)
+
+    cmds = ((0.5, 0.0, 0.0), (0.0, 0.0, 1.0))
+    actor = Hold()
+    recs = probe(actor, {k: v for k, v in QUIET.items() if k != "terrain"}, cmds, envs_per_command=2, seconds=0.4)
+    assert [r["command"] for r in recs] == [list(c) for c in cmds] and all(r["envs"] == 2 for r in recs)
+    # every frame of every step, the reset frame included, carries the held command
+    want = torch.tensor([c for c in cmds for _ in range(2)])[:, None].expand(4, pobs.HISTORY, 3)
+    assert len(actor.seen) == 20 and all(torch.allclose(s, want) for s in actor.seen)
+    # a robot held in its default pose stands for 0.4 s and does not turn
+    assert all(r["alive"] == 2 and abs(r["heading_rate"]) < 0.05 for r in recs), recs
+    flat = torch.zeros(1, 8 * 96)
+    patched = _with_command(flat, torch.tensor([[0.1, 0.2, 0.3]])).view(8, 96)
+    assert torch.equal(patched[:, pobs.SLICES["velocity_command"]], torch.tensor([0.1, 0.2, 0.3]).expand(8, 3))
+    assert torch.isclose(patched.abs().sum(), torch.tensor(8 * 0.6))

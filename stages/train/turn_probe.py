@@ -1,0 +1,95 @@
+"""Does a policy turn on command? Net heading rate under fixed (vx, vy, yaw rate) commands on a flat grid.
+
+Train's evaluation commands straight walks only, where a policy that ignores its yaw command (or
+veers one way whatever it is told) loses nothing; the harness's goal mode then fails on heading.
+This probe holds each command for ``seconds`` in velocity mode (train's evaluation env otherwise:
+curriculum, noise and reference init off, fixed seed) and reports, per command, the mean action's net
+heading change per second (unwrapped yaw of the base, rad/s) over the envs that did not fall.
+
+    python -m stages.train.turn_probe artifacts/train/teacher/checkpoints/model_950.pt
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import click
+import torch
+
+from shared import policy_obs as pobs
+from shared.config import build, to_dict
+from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
+from shared.sim import EnvConfig, ParkourEnv
+from shared.sim.rotations import yaw_of
+from stages.train.evaluate import eval_env_config
+
+COMMANDS: tuple[tuple[float, float, float], ...] = (
+    (0.5, 0.0, 0.0), (0.5, 0.0, 0.5), (0.5, 0.0, -0.5), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0))
+"""(vx m/s, vy m/s, yaw rate rad/s): straight, turning while walking either way, turning in place."""
+
+_FLAT = {"flat_rows": 1, "flat_cols": 1, "tile_size": 16.0, "flat_goal_distance": 8.0}
+
+
+def probe(actor: torch.nn.Module, env_cfg: dict, commands=COMMANDS, envs_per_command: int = 4,
+          seconds: float = 10.0, seed: int = 5) -> list[dict]:
+    """One record per command: the commanded yaw rate, the mean net heading rate and the envs alive."""
+    steps = round(seconds / 0.02)
+    cfg = to_dict(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, _FLAT))
+    env = ParkourEnv(build(EnvConfig, cfg, "turn_probe.env"))
+    held = torch.tensor([c for c in commands for _ in range(envs_per_command)], dtype=torch.float32,
+                        device=env.device)
+    env.velocity_mode[:] = True
+    env.velocity_command[:] = held
+    env.command[:] = held
+    # the reset frames were built before the command was set: rewrite the history the env keeps, too
+    env.policy_history.buf = _with_command(env.policy_history.flat(), held).view_as(env.policy_history.buf)
+    obs = env.get_observations()
+    obs["policy"] = env.policy_history.flat()
+    turned = torch.zeros(len(held), device=env.device)
+    alive = torch.ones(len(held), dtype=torch.bool, device=env.device)
+    prev = yaw_of(env.backend.state("qpos")[:, 3:7].float())
+    with torch.inference_mode():
+        for _ in range(steps):
+            obs, _, dones, _ = env.step(actor(obs, stochastic_output=False))
+            yaw = yaw_of(env.last_state.base_quat)
+            step = (yaw - prev + math.pi) % (2 * math.pi) - math.pi
+            turned += torch.where(alive, step, torch.zeros_like(step))
+            alive &= ~dones.bool()
+            prev = yaw.clone()
+    env.close()
+    out = []
+    for i, c in enumerate(commands):
+        sl = slice(i * envs_per_command, (i + 1) * envs_per_command)
+        ok = alive[sl]
+        rate = float((turned[sl][ok] / seconds).mean()) if ok.any() else float("nan")
+        out.append({"command": list(c), "heading_rate": rate, "alive": int(ok.sum()), "envs": envs_per_command})
+    return out
+
+
+def _with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+    """The policy history [N, 8*F] with every frame's command slice replaced by ``command`` [N, 3]."""
+    frames = flat.reshape(len(flat), pobs.HISTORY, -1).clone()
+    frames[..., pobs.SLICES["velocity_command"]] = (command * pobs.SCALES["velocity_command"])[:, None]
+    return frames.reshape(flat.shape)
+
+
+@click.command()
+@click.argument("checkpoint", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option("--envs", default=4, show_default=True, help="Envs per command.")
+@click.option("--seconds", default=10.0, show_default=True, help="How long each command is held.")
+def main(checkpoint: Path, envs: int, seconds: float) -> None:
+    """Print the net heading rate of a train checkpoint (train_cfg.json one folder up) per command."""
+    train_cfg = load_train_cfg(find_train_cfg(checkpoint))
+    env_cfg = dict(train_cfg["stage"]["env"])
+    env_cfg.pop("terrain", None)
+    probe_env = ParkourEnv(build(EnvConfig, to_dict(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, _FLAT)), "env"))
+    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(), 29).eval()
+    probe_env.close()
+    for rec in probe(actor, env_cfg, envs_per_command=envs, seconds=seconds):
+        print(json.dumps(rec))
+
+
+if __name__ == "__main__":
+    main()
