@@ -28,6 +28,9 @@ from shared.evaluation import Protocol, grid_cells
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.tiles import load_tiles
 
+FLAT_TERRAIN = {"flat_rows": 1, "flat_cols": 1, "tile_size": 16.0, "flat_goal_distance": 8.0}
+"""The "flat" evaluation cell's terrain: one flat 16 m tile of its own."""
+
 TYPE_ALIAS = {"rough_ground": "rough", "climb_slope": "slope"}
 """Short names in the flat evaluation.json fields (``speed_ratio_rough``)."""
 
@@ -81,7 +84,7 @@ def eval_env_config(env: dict, num_envs: int, steps: int, speed: tuple[float, fl
     cfg["reference_init"] = {**cfg.get("reference_init", {}), "probability": 0.0}
     cfg["terminations"] = {**cfg.get("terminations", {}), "episode_length_s": steps * 0.02 + 0.02}
     if terrain is not None:
-        cfg["terrain"] = terrain
+        cfg["terrain"] = dict(terrain)
     return build(EnvConfig, cfg, "train.evaluation.env")
 
 
@@ -105,8 +108,7 @@ class EvalEnvs:
                 env.level[:] = torch.tensor([r for _, _, r in cells])
                 self.parts.append((env, [n for n, _, _ in cells]))
         if flat:
-            terrain = {"flat_rows": 1, "flat_cols": 1, "tile_size": 16.0, "flat_goal_distance": 8.0}
-            env = ParkourEnv(eval_env_config(base, episodes, steps, speed, seed + 1, terrain))
+            env = ParkourEnv(eval_env_config(base, episodes, steps, speed, seed + 1, FLAT_TERRAIN))
             self.parts.append((env, ["flat"] * episodes))
 
     @torch.inference_mode()

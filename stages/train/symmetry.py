@@ -97,11 +97,11 @@ class Mirror:
                       maps.items()}
         self.frame_dims = {k: len(v[0]) for k, v in self._maps.items()}
 
-    def _apply(self, key: str, x: torch.Tensor, frames: int | None = None) -> torch.Tensor:
-        """Mirror [B, F*D] (``frames`` F of width D) or [B, D] with the ``key`` map."""
+    def _apply(self, key: str, x: torch.Tensor) -> torch.Tensor:
+        """Mirror [B, F*D] (F frames of width D, or one) with the ``key`` map."""
         src, sgn = self._maps[key]
         d = len(src)
-        shaped = x.reshape(len(x), -1, d) if frames is None else x.reshape(len(x), frames, d)
+        shaped = x.reshape(len(x), -1, d)
         return (shaped[..., src.to(x.device)] * sgn.to(x.device, x.dtype)).reshape(x.shape)
 
     def actions(self, a: torch.Tensor) -> torch.Tensor:

@@ -23,20 +23,18 @@ from shared.config import build, to_dict
 from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.rotations import yaw_of
-from stages.train.evaluate import eval_env_config
+from stages.train.evaluate import FLAT_TERRAIN, eval_env_config
 
 COMMANDS: tuple[tuple[float, float, float], ...] = (
     (0.5, 0.0, 0.0), (0.5, 0.0, 0.5), (0.5, 0.0, -0.5), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0))
 """(vx m/s, vy m/s, yaw rate rad/s): straight, turning while walking either way, turning in place."""
-
-_FLAT = {"flat_rows": 1, "flat_cols": 1, "tile_size": 16.0, "flat_goal_distance": 8.0}
 
 
 def probe(actor: torch.nn.Module, env_cfg: dict, commands=COMMANDS, envs_per_command: int = 4,
           seconds: float = 10.0, seed: int = 5) -> list[dict]:
     """One record per command: the commanded yaw rate, the mean net heading rate and the envs alive."""
     steps = round(seconds / 0.02)
-    cfg = to_dict(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, _FLAT))
+    cfg = to_dict(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, FLAT_TERRAIN))
     env = ParkourEnv(build(EnvConfig, cfg, "turn_probe.env"))
     held = torch.tensor([c for c in commands for _ in range(envs_per_command)], dtype=torch.float32,
                         device=env.device)
@@ -84,7 +82,7 @@ def main(checkpoint: Path, envs: int, seconds: float) -> None:
     train_cfg = load_train_cfg(find_train_cfg(checkpoint))
     env_cfg = dict(train_cfg["stage"]["env"])
     env_cfg.pop("terrain", None)
-    probe_env = ParkourEnv(build(EnvConfig, to_dict(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, _FLAT)), "env"))
+    probe_env = ParkourEnv(build(EnvConfig, to_dict(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN)), "env"))
     actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(), 29).eval()
     probe_env.close()
     for rec in probe(actor, env_cfg, envs_per_command=envs, seconds=seconds):
