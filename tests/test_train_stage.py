@@ -75,6 +75,15 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
         for metric in ("survival", "speed_ratio", "yaw_rate_error", "tracking", "distance", "single_stance"):
             assert math.isfinite(report[f"{metric}_{t}"]) and math.isfinite(report[f"{metric}_{t}_sampled"]), (metric, t)
         assert 0 <= report[f"survival_{t}"] <= 1 and 0 <= report[f"single_stance_{t}"] <= 1
+    # the turn probe: each held command's heading rate and the yaw-following summary, both modes
+    for suffix in ("", "_sampled"):
+        for name in ("straight", "walk_left", "walk_right", "spin_left", "spin_right"):
+            assert math.isfinite(report[f"heading_rate_{name}{suffix}"]), (name, suffix)
+        assert math.isfinite(report[f"yaw_following{suffix}"])
+    turn = report["deterministic"]["turn"]["after"]
+    assert [r["name"] for r in turn] == ["straight", "walk_left", "walk_right", "spin_left", "spin_right"]
+    assert turn[1]["command"] == [0.5, 0.0, 0.5] and turn[1]["heading_rate"] == report["heading_rate_walk_left"]
+    assert len(report["stochastic"]["turn"]["before"]) == 5
     for mode in ("deterministic", "stochastic"):
         before, after = report[mode]["before"], report[mode]["after"]
         assert set(before) == set(after) and "flat" in after
@@ -105,6 +114,7 @@ def test_resume_continues_from_checkpoint(repo: Path) -> None:
     ({"ppo": {"learning_rate": -1.0}}, "learning_rate: must be > 0"),
     ({"evaluation": {"steps": 1001}}, "evaluation.steps: must be <= the episode length (1000 steps)"),
     ({"evaluation": {"modes": ["greedy"]}}, "train.evaluation.modes"),
+    ({"evaluation": {"turn_envs": -1}}, "train.evaluation.turn_envs: must be >= 0"),
 ])
 def test_bad_config_names_the_field(params: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=re.escape(message)):

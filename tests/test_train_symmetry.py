@@ -140,6 +140,7 @@ def test_augment_stacks_originals_then_mirrors() -> None:
 
 # ------------------------------------------------------------------ the turn probe (stages/train/turn_probe.py)
 def test_turn_probe_holds_each_command_and_measures_heading() -> None:
+    from stages.train.evaluate import yaw_following
     from stages.train.turn_probe import _with_command, probe
 
     class Hold(torch.nn.Module):
@@ -148,10 +149,12 @@ def test_turn_probe_holds_each_command_and_measures_heading() -> None:
         def __init__(self) -> None:
             super().__init__()
             self.seen: list[torch.Tensor] = []
+            self.sampled: list[bool] = []
 
         def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
             frames = obs["policy"].reshape(len(obs["policy"]), pobs.HISTORY, -1)
             self.seen.append(frames[:, :, pobs.SLICES["velocity_command"]].clone())
+            self.sampled.append(stochastic_output)
             return torch.zeros(len(frames), 29)
 
     cmds = ((0.5, 0.0, 0.0), (0.0, 0.0, 1.0))
@@ -163,6 +166,15 @@ def test_turn_probe_holds_each_command_and_measures_heading() -> None:
     assert len(actor.seen) == 20 and all(torch.allclose(s, want) for s in actor.seen)
     # a robot held in its default pose stands for 0.4 s and does not turn
     assert all(r["alive"] == 2 and abs(r["heading_rate"]) < 0.05 for r in recs), recs
+    assert actor.sampled == [False] * 20
+    probe(actor, {k: v for k, v in QUIET.items() if k != "terrain"}, cmds[:1], envs_per_command=1, seconds=0.1,
+          stochastic=True)
+    assert actor.sampled[20:] == [True] * 5
+    # yaw_following: heading rate / commanded rate over the yaw commands with a survivor
+    recs = [{"command": [0.5, 0.0, 0.0], "heading_rate": 0.3}, {"command": [0.5, 0.0, 0.5], "heading_rate": 0.25},
+            {"command": [0.0, 0.0, -1.0], "heading_rate": 0.5}, {"command": [0.0, 0.0, 1.0], "heading_rate": math.nan}]
+    assert yaw_following(recs) == pytest.approx((0.5 - 0.5) / 2)
+    assert yaw_following(recs[1:2]) == pytest.approx(0.5) and math.isnan(yaw_following(recs[:1]))
     flat = torch.zeros(1, 8 * 96)
     patched = _with_command(flat, torch.tensor([[0.1, 0.2, 0.3]])).view(8, 96)
     assert torch.equal(patched[:, pobs.SLICES["velocity_command"]], torch.tensor([0.1, 0.2, 0.3]).expand(8, 3))

@@ -115,6 +115,9 @@ class EvaluationConfig:
     """Seed of the evaluation envs (the same before and after training)."""
     flat: bool = True
     """Also evaluate on a flat grid ("flat" in evaluation.json)."""
+    turn_envs: int = 4
+    """Envs per held command of the turn probe (``turn_probe.py``, for ``steps`` on a flat grid, each
+    mode): ``heading_rate_<command>`` and ``yaw_following`` in evaluation.json; 0 skips it."""
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
@@ -122,6 +125,7 @@ class EvaluationConfig:
                 f"must list each mode once, got {list(self.modes)}")
         require(all(r >= 0 for r in self.rows), "rows", "must be >= 0")
         require(self.episodes >= 1, "episodes", "must be >= 1")
+        require(self.turn_envs >= 0, "turn_envs", f"must be >= 0, got {self.turn_envs}")
         require(0 < self.speed[0] <= self.speed[1], "speed", f"must satisfy 0 < min <= max, got {list(self.speed)}")
 
 

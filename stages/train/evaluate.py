@@ -13,10 +13,14 @@ the map is no fall), ``speed_ratio`` (mean base speed along the commanded direct
 speed), ``yaw_rate_error`` (mean |w_z|, rad/s, the command being 0), ``tracking`` (mean
 exp(-|v_cmd - v|^2 / std^2)) and ``distance`` (path length, m), each averaged over episodes, with
 the per-step figures over the steps an episode survived.
+
+Straight walks cannot show whether a policy turns on command; the stage adds the turn probe
+(``turn_probe.py``: held yaw commands on the flat grid) and its ``yaw_following``.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -58,15 +62,30 @@ class Evaluation:
     stochastic: bool
     steps: int
     types: dict[str, TypeResult] = field(default_factory=dict)
+    turn: list[dict] = field(default_factory=list)
+    """The turn probe's records (``turn_probe.probe``), each with its command's ``name``; empty when off."""
 
     def flat(self, suffix: str = "") -> dict[str, float]:
-        """``<metric>_<type><suffix>`` fields (plus ``_all``) for evaluation.json."""
+        """``<metric>_<type><suffix>`` fields (plus ``_all``), then ``heading_rate_<command><suffix>`` and
+        ``yaw_following<suffix>`` when the turn probe ran, for evaluation.json."""
         out = {}
         for name, r in self.types.items():
             key = TYPE_ALIAS.get(name, name)
             for metric, value in asdict(r).items():
                 out[f"{metric}_{key}{suffix}"] = value
+        for rec in self.turn:
+            out[f"heading_rate_{rec['name']}{suffix}"] = rec["heading_rate"]
+        if self.turn:
+            out[f"yaw_following{suffix}"] = yaw_following(self.turn)
         return out
+
+
+def yaw_following(records: list[dict]) -> float:
+    """Mean heading rate / commanded yaw rate over the turn probe's records with a yaw command and a
+    survivor: 1 follows, 0 ignores the command, < 0 turns the wrong way (nan if none)."""
+    ratios = [r["heading_rate"] / r["command"][2] for r in records
+              if r["command"][2] != 0 and not math.isnan(r["heading_rate"])]
+    return sum(ratios) / len(ratios) if ratios else float("nan")
 
 
 def eval_env_config(env: dict, num_envs: int, steps: int, speed: tuple[float, float], seed: int,

@@ -28,15 +28,17 @@ import torch
 
 from shared.config import build, to_dict
 from shared.deploy_metadata import deploy_metadata
+from shared.g1.description import CONTROL_DT
 from shared.models import export_onnx
 from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
 from shared.sim.device import resolve_device
 from shared.sim.reference_init import ReferenceStates
+from stages.train import turn_probe
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
-from stages.train.evaluate import EvalEnvs, Evaluation
+from stages.train.evaluate import EvalEnvs, Evaluation, yaw_following
 from stages.train.runner import TrainRunner
 from stages.train.warm_start import warm_start
 
@@ -136,12 +138,12 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
     # The training env's config (its terrain and tiles), with the protocol's overrides, in envs of its own.
     evals = EvalEnvs(env.cfg, tiles, ev.rows, ev.episodes, ev.steps, ev.speed, ev.seed, ev.flat) \
         if rank == 0 and ev.steps else None
-    before = _evaluate(evals, runner, cfg, f"iteration {resume_it}")
+    before = _evaluate(evals, runner, cfg, env.cfg, f"iteration {resume_it}")
     runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
     if rank != 0:
         env.close()
         return
-    after = _evaluate(evals, runner, cfg, f"iteration {runner.current_learning_iteration}")
+    after = _evaluate(evals, runner, cfg, env.cfg, f"iteration {runner.current_learning_iteration}")
     env.close()
     if evals is not None:
         evals.close()
@@ -155,18 +157,28 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
     _summary(metrics)
 
 
-def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, when: str) -> dict[str, Evaluation]:
-    """Run the fixed-protocol evaluation in every configured mode and print it."""
+def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, env_cfg: EnvConfig,
+              when: str) -> dict[str, Evaluation]:
+    """Run the fixed-protocol evaluation (and the turn probe) in every configured mode and print it."""
     if evals is None:
         return {}
-    out = {}
-    for mode in cfg.evaluation.modes:
-        e = evals.evaluate(runner.alg.get_policy(), stochastic=mode == "stochastic")
+    ev, out = cfg.evaluation, {}
+    for mode in ev.modes:
+        policy, stochastic = runner.alg.get_policy(), mode == "stochastic"
+        e = evals.evaluate(policy, stochastic=stochastic)
+        if ev.turn_envs:
+            recs = turn_probe.probe(policy, env_cfg, None, ev.turn_envs,
+                                    ev.steps * CONTROL_DT, ev.seed, stochastic)
+            e.turn = [{"name": n} | r for n, r in zip(turn_probe.COMMANDS, recs, strict=True)]
         out[mode] = e
         for name, r in e.types.items():
             print(f"train: evaluation at {when} ({mode}) {name:20s} survival {r.survival:.0%}  speed ratio "
                   f"{r.speed_ratio:.2f}  yaw-rate error {r.yaw_rate_error:.2f}  tracking {r.tracking:.3f}  "
                   f"distance {r.distance:.1f} m  ({r.episodes} episodes)", flush=True)
+        if e.turn:
+            rates = "  ".join(f"{r['name']} {r['heading_rate']:+.2f}" for r in e.turn)
+            print(f"train: turn probe at {when} ({mode}) heading rate (rad/s) {rates}  yaw following "
+                  f"{yaw_following(e.turn):.2f}", flush=True)
     return out
 
 
@@ -179,6 +191,8 @@ def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluatio
     for mode, a in after.items():
         report[mode] = {"before": {k: asdict(v) for k, v in before[mode].types.items()},
                         "after": {k: asdict(v) for k, v in a.types.items()}}
+        if a.turn:
+            report[mode]["turn"] = {"before": before[mode].turn, "after": a.turn}
     return report
 
 

@@ -3,8 +3,11 @@
 Train's evaluation commands straight walks only, where a policy that ignores its yaw command (or
 veers one way whatever it is told) loses nothing; the harness's goal mode then fails on heading.
 This probe holds each command for ``seconds`` in velocity mode (train's evaluation env otherwise:
-curriculum, noise and reference init off, fixed seed) and reports, per command, the mean action's net
-heading change per second (unwrapped yaw of the base, rad/s) over the envs that did not fall.
+curriculum, noise and reference init off, fixed seed) and reports, per command, the net heading change
+per second (unwrapped yaw of the base, rad/s) over the envs that did not fall, with the mean action or
+sampled ones. ``yaw_following`` sums it up: the mean, over the commands with a yaw rate, of heading
+rate / commanded rate (1 follows, 0 ignores the command, < 0 turns the wrong way). The train stage runs
+it after its straight-walk evaluation (``evaluation.turn_envs``).
 
     python -m stages.train.turn_probe artifacts/train/teacher/checkpoints/model_950.pt
 """
@@ -21,19 +24,23 @@ import torch
 from shared import policy_obs as pobs
 from shared.config import build, to_dict
 from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
+from shared.g1.description import CONTROL_DT
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.rotations import yaw_of
-from stages.train.evaluate import FLAT_TERRAIN, eval_env_config
+from stages.train.evaluate import FLAT_TERRAIN, eval_env_config, yaw_following
 
-COMMANDS: tuple[tuple[float, float, float], ...] = (
-    (0.5, 0.0, 0.0), (0.5, 0.0, 0.5), (0.5, 0.0, -0.5), (0.0, 0.0, 1.0), (0.0, 0.0, -1.0))
-"""(vx m/s, vy m/s, yaw rate rad/s): straight, turning while walking either way, turning in place."""
+COMMANDS: dict[str, tuple[float, float, float]] = {
+    "straight": (0.5, 0.0, 0.0), "walk_left": (0.5, 0.0, 0.5), "walk_right": (0.5, 0.0, -0.5),
+    "spin_left": (0.0, 0.0, 1.0), "spin_right": (0.0, 0.0, -1.0)}
+"""(vx m/s, vy m/s, yaw rate rad/s) by name: straight, turning while walking either way, turning in place."""
 
 
-def probe(actor: torch.nn.Module, env_cfg: dict, commands=COMMANDS, envs_per_command: int = 4,
-          seconds: float = 10.0, seed: int = 5) -> list[dict]:
-    """One record per command: the commanded yaw rate, the mean net heading rate and the envs alive."""
-    steps = round(seconds / 0.02)
+def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int = 4, seconds: float = 10.0,
+          seed: int = 5, stochastic: bool = False) -> list[dict]:
+    """One record per command (default ``COMMANDS``, in order): the command, the mean net heading rate and
+    the envs alive."""
+    commands = tuple(COMMANDS.values()) if commands is None else commands
+    steps = max(1, round(seconds / CONTROL_DT))
     cfg = to_dict(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, FLAT_TERRAIN))
     env = ParkourEnv(build(EnvConfig, cfg, "turn_probe.env"))
     held = torch.tensor([c for c in commands for _ in range(envs_per_command)], dtype=torch.float32,
@@ -48,9 +55,13 @@ def probe(actor: torch.nn.Module, env_cfg: dict, commands=COMMANDS, envs_per_com
     turned = torch.zeros(len(held), device=env.device)
     alive = torch.ones(len(held), dtype=torch.bool, device=env.device)
     prev = yaw_of(env.backend.state("qpos")[:, 3:7].float())
-    with torch.inference_mode():
+    # sampled actions draw from torch's global generator: seed it in a fork (as train's EvalEnvs does)
+    dev = torch.device(env.device)
+    with torch.inference_mode(), torch.random.fork_rng(devices=[dev] if dev.type != "cpu" else [],
+                                                       device_type=dev.type):
+        torch.manual_seed(seed + 1)
         for _ in range(steps):
-            obs, _, dones, _ = env.step(actor(obs, stochastic_output=False))
+            obs, _, dones, _ = env.step(actor(obs, stochastic_output=stochastic))
             yaw = yaw_of(env.last_state.base_quat)
             step = (yaw - prev + math.pi) % (2 * math.pi) - math.pi
             turned += torch.where(alive, step, torch.zeros_like(step))
@@ -85,8 +96,11 @@ def main(checkpoint: Path, envs: int, seconds: float) -> None:
     probe_env = ParkourEnv(build(EnvConfig, to_dict(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN)), "env"))
     actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(), 29).eval()
     probe_env.close()
-    for rec in probe(actor, env_cfg, envs_per_command=envs, seconds=seconds):
-        print(json.dumps(rec))
+    for mode, stochastic in (("mean", False), ("sampled", True)):
+        recs = probe(actor, env_cfg, envs_per_command=envs, seconds=seconds, stochastic=stochastic)
+        for name, rec in zip(COMMANDS, recs, strict=True):
+            print(json.dumps({"action": mode, "name": name} | rec))
+        print(json.dumps({"action": mode, "yaw_following": yaw_following(recs)}))
 
 
 if __name__ == "__main__":
