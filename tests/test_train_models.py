@@ -13,6 +13,7 @@ from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
 from shared.models import MLPActor, MoEActor, ParkourFormerActor, TransformerActor, export_onnx
+from shared.config import ConfigError
 from shared.models.attention import ConditionalSwiGLU
 
 torch.set_num_threads(1)
@@ -295,3 +296,24 @@ def test_gait_clock_frames_flow_from_the_train_config_to_the_onnx_graph(tmp_path
     np.testing.assert_allclose(out[0], actions.numpy(), atol=1e-5, rtol=0)
     meta = {p.key: p.value for p in onnx.load(str(path)).metadata_props}
     assert meta["policy_obs_layout"].endswith("gait_phase[96:98]")
+
+
+def test_max_noise_std_caps_the_action_noise_of_a_resumed_policy():
+    """model.max_noise_std reaches rsl-rl's std_range: a learned std above the cap acts at the cap."""
+    from shared.config import build
+    from stages.train.config import TrainConfig
+
+    rl = build(TrainConfig, {"model": {"max_noise_std": 0.4}}, "train").rsl_rl_cfg("m", "cpu")
+    assert list(rl["actor"]["distribution_cfg"]["std_range"]) == [1e-6, 0.4]
+    assert "std_range" not in build(TrainConfig, {}, "train").rsl_rl_cfg("m", "cpu")["actor"]["distribution_cfg"]
+    cls, kwargs = resolve_class({k: v for k, v in rl["actor"].items() if k not in ("frame_dim", "scan_shape")})
+    model = cls(make_obs(), GROUPS, "actor", 29, **kwargs)
+    with torch.no_grad():  # a checkpoint's std: one joint above the cap, one below
+        model.distribution.std_param.copy_(torch.full((29,), 0.9))
+        model.distribution.std_param[3] = 0.2
+    model(make_obs(), stochastic_output=True)
+    want = torch.full((N, 29), 0.4)
+    want[:, 3] = 0.2
+    torch.testing.assert_close(model.output_std, want)
+    with pytest.raises(ConfigError, match=r"max_noise_std: must be > 0"):
+        build(TrainConfig, {"model": {"max_noise_std": 0.0}}, "train")

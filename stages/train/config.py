@@ -89,11 +89,16 @@ class ModelConfig:
     """Constructor keys of the chosen actor, e.g. {rgbd_query: false} or {future_to_action: false}."""
     init_noise_std: float = 1.0
     """Initial action std of the Gaussian policy."""
+    max_noise_std: float | None = None
+    """Upper clamp of the action std (rsl-rl's ``GaussianDistribution.std_range``), or none. A resumed
+    policy acts with at most this noise; a joint whose learned std is above it stays at the cap (the
+    clamp passes no gradient there)."""
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     """Asymmetric critic MLP on the privileged observations."""
 
     def __post_init__(self) -> None:
         require(self.init_noise_std > 0, "init_noise_std", "must be > 0")
+        require(self.max_noise_std is None or self.max_noise_std > 0, "max_noise_std", "must be > 0")
         require(all(h > 0 for h in self.critic_hidden_dims), "critic_hidden_dims", "must be positive")
 
 
@@ -231,7 +236,8 @@ class TrainConfig:
                           "symmetry_cfg": self.symmetry.rsl_rl_cfg()},
             "actor": {"class_name": ACTORS[self.model.actor],
                       "distribution_cfg": {"class_name": "GaussianDistribution",
-                                           "init_std": self.model.init_noise_std, "std_type": "scalar"},
+                                           "init_std": self.model.init_noise_std, "std_type": "scalar"}
+                      | ({"std_range": (1e-6, self.model.max_noise_std)} if self.model.max_noise_std else {}),
                       **actor_kwargs},
             "critic": {"class_name": "rsl_rl.models:MLPModel", "hidden_dims": list(self.model.critic_hidden_dims),
                        "obs_normalization": True},
