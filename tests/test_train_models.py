@@ -12,8 +12,8 @@ import torch
 from rsl_rl.utils import resolve_class
 from tensordict import TensorDict
 
-from shared.models import MLPActor, MoEActor, ParkourFormerActor, TransformerActor, export_onnx
 from shared.config import ConfigError
+from shared.models import MLPActor, MoEActor, ParkourFormerActor, TransformerActor, export_onnx
 from shared.models.attention import ConditionalSwiGLU
 
 torch.set_num_threads(1)
