@@ -18,6 +18,7 @@ from shared.g1 import DEFAULT_BASE_HEIGHT, DEFAULT_JOINT_POS, JOINT_INDEX
 from shared.heightfield import Heightfield
 from shared.sim import EnvConfig, ParkourEnv, commands, curriculum, rewards
 from shared.sim.config import RewardConfig
+from shared.sim.rotations import yaw_of
 from shared.sim.state import MdpState
 from shared.sim.tiles import load_tiles
 
@@ -225,7 +226,7 @@ def _state(n: int = 3, **over) -> MdpState:
                 joint_pos_rel=z(29), joint_pos_obs_rel=z(29), joint_vel=z(29), joint_acc=z(29), torques=z(29),
                 action=z(29), last_action=z(29), command=z(3), foot_contact=torch.ones(n, 2, dtype=torch.bool),
                 foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_mode_time=z(2),
-                foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), gait_phase=torch.full((n,), 0.3), contact_force=z(31),
+                heading_rate=z(), foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), gait_phase=torch.full((n,), 0.3), contact_force=z(31),
                 terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
                 moving=torch.ones(n, dtype=torch.bool))
     return MdpState(**(base | over))
@@ -252,6 +253,7 @@ def test_sign_of_every_reward_term() -> None:
         "track_lin_vel": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.5, 0, 0)), extra),
         "velocity_progress": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.3, 0, 0)), extra),
         "track_ang_vel": (_state(), extra),
+        "track_heading_rate": (_state(), extra),
         "alive": (_state(), extra),
         "termination": (_state(), fell),
         "feet_air_time": (_state(foot_contact=single, foot_mode_time=torch.full((n, 2), 0.3)), extra),
@@ -275,8 +277,8 @@ def test_sign_of_every_reward_term() -> None:
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
     cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0, gait_contact=1.0, gait_clearance=1.0,
-                       feet_swing_height=-1.0)  # off by default; signs still tested
-    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "feet_air_time", "feet_clearance",
+                       feet_swing_height=-1.0, track_heading_rate=1.0)  # off by default; signs still tested
+    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "alive", "feet_air_time", "feet_clearance",
                 "gait_contact", "gait_clearance"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
     for name, (s, x) in on.items():
@@ -837,3 +839,36 @@ def test_reference_cycle_moves_the_pd_target_by_the_clock(tmp_path) -> None:
         build(EnvConfig, {"gait": {"reference_clip": "walk_test"}})
     with pytest.raises(ConfigError, match="period_s.*whole number"):
         build(EnvConfig, {"gait": {"clock": True, "reference_clip": "walk_test", "period_s": 0.81}})
+
+
+def test_heading_rate_is_the_net_turn_over_the_window_and_restarts_at_reset(tmp_path, monkeypatch) -> None:
+    """MdpState.heading_rate = (yaw_t - yaw_{t-W}) / (W dt) over the episode's last W steps (fewer at its start),
+    and track_heading_rate reads it, not the instantaneous yaw rate."""
+    monkeypatch.chdir(tmp_path)
+    env = make_env(3, depth={"enabled": False}, rewards={"heading_window_s": 0.2, "track_heading_rate": 1.0},
+                   terminations={"episode_length_s": 0.5})
+    w = 10
+    gen = torch.Generator().manual_seed(0)
+    yaws = [[float(y)] for y in yaw_of(env.backend.state("qpos")[:, 3:7].float())]
+    checked = 0
+    for _ in range(40):
+        _, _, dones, _ = env.step(0.8 * torch.randn(3, 29, generator=gen))
+        s = env.last_state
+        for i in range(3):
+            if dones[i]:  # the state is the next episode's first: its window starts there
+                yaws[i] = [float(yaw_of(env.backend.state("qpos")[i:i + 1, 3:7].float()))]
+                continue
+            yaws[i].append(float(yaw_of(s.base_quat[i:i + 1])))
+            unwrapped = torch.tensor(yaws[i]).double()
+            steps = torch.remainder(unwrapped.diff() + math.pi, 2 * math.pi) - math.pi
+            k = min(w, len(steps))
+            want = float(steps[-k:].sum()) / (k * 0.02)
+            assert float(s.heading_rate[i]) == pytest.approx(want, abs=1e-4), (i, len(steps))
+            checked += 1
+    assert checked > 60 and env.last_state.heading_rate.abs().max() > 0.05  # the random actions do turn the base
+    s = _state(command=torch.tensor([[0, 0, 0.5]]).repeat(3, 1), base_ang_vel=torch.tensor([[0, 0, -0.7]]).repeat(3, 1),
+               heading_rate=torch.full((3,), 0.5))
+    extra = {"terminated": torch.zeros(3, dtype=torch.bool), "soft_lower": -torch.ones(29), "soft_upper": torch.ones(29),
+             "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0, "stance_fraction": 0.55}
+    _, parts = rewards.compute(s, RewardConfig(track_heading_rate=1.0), extra, 0.02)
+    assert torch.allclose(parts["track_heading_rate"], torch.tensor(0.02)) and (parts["track_ang_vel"] < 0.002).all()

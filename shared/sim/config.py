@@ -158,6 +158,11 @@ class RewardConfig:
     Parkour's goal-velocity term). Unlike the exp kernel it pays for the first 0.1 m/s out of a stand."""
     track_ang_vel: float = 0.5
     """exp(-(w_cmd_z - w_z)^2 / std^2)."""
+    track_heading_rate: float = 0.0
+    """exp(-(w_cmd_z - heading rate)^2 / std^2), the heading rate being the net turn per second over the last
+    ``heading_window_s``. A walking pelvis sways in yaw at +-0.6-0.8 rad/s within each step, which swamps
+    ``track_ang_vel``'s instantaneous kernel; over one gait period the sway averages out and the net turn
+    is left."""
     alive: float = 0.0
     """1 per step while not terminated."""
     termination: float = -200.0
@@ -208,7 +213,10 @@ class RewardConfig:
     joint_deviation_arms: float = -0.05
     """|q - q_default|_1 of the shoulder, elbow and wrist joints (light: the style reward swings them)."""
     tracking_std: float = 0.5
-    """std of both exp tracking kernels."""
+    """std of the exp tracking kernels."""
+    heading_window_s: float = 1.0
+    """Window (s) of ``track_heading_rate``'s heading rate: one gait period (``env.gait.period_s``) cancels
+    the in-cycle sway."""
     progress_min_speed: float = 0.2
     """Commands slower than this (m/s) get no velocity_progress (the ratio is ill-conditioned near 0)."""
     clearance_cap: float = 0.1
@@ -226,12 +234,13 @@ class RewardConfig:
         require(self.clearance_cap > 0, "clearance_cap", "must be > 0")
         require(self.swing_height_target > 0, "swing_height_target", "must be > 0")
         require(self.progress_min_speed > 0, "progress_min_speed", "must be > 0")
+        require(self.heading_window_s > 0, "heading_window_s", "must be > 0")
         require(self.base_height_target is None or self.base_height_target > 0, "base_height_target", "must be > 0")
 
     def weights(self) -> dict[str, float]:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
-            "track_lin_vel", "velocity_progress", "track_ang_vel", "alive", "termination", "feet_air_time", "feet_clearance",
+            "track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "alive", "termination", "feet_air_time", "feet_clearance",
             "gait_contact", "gait_clearance", "feet_swing_height", "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
             "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",

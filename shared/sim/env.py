@@ -51,7 +51,7 @@ from shared.sim.depth import DepthCamera
 from shared.sim.heightmap import HeightMap, scan_pattern
 from shared.sim.metrics import METRICS, EpisodeMetrics
 from shared.sim.reference_init import ReferenceStates
-from shared.sim.rotations import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inverse, yaw_of
+from shared.sim.rotations import quat_from_yaw, quat_mul, quat_rotate, quat_rotate_inverse, wrap_to_pi, yaw_of
 from shared.sim.state import MdpState
 from shared.sim.tiles import TileTable, flat_grid, load_tiles
 
@@ -186,6 +186,10 @@ class ParkourEnv(VecEnv):
         self.air_time = z(2)
         self.contact_time = z(2)
         self.prev_base_xy, self.prev_foot_xy = z(2), z(2, 2)
+        self.heading_window = max(1, round(cfg.rewards.heading_window_s / CONTROL_DT))
+        self.yaw_steps = z(self.heading_window)
+        """[N, W] wrapped yaw change of each of the last W control steps (a ring, zero before the episode)."""
+        self.prev_yaw = z()
         terms = [k for k, w in cfg.rewards.weights().items() if w != 0.0]
         self._reward_sum_buf = torch.zeros(len(terms), n, device=dev)  # [K, N]: one add per step, one mean per reset
         self.reward_sums: dict[str, torch.Tensor] = dict(zip(terms, self._reward_sum_buf, strict=True))
@@ -265,6 +269,7 @@ class ParkourEnv(VecEnv):
             foot_first_contact=torch.zeros(len(q), 2, dtype=torch.bool, device=self.device),
             foot_air_time=torch.zeros(len(q), 2, device=self.device),
             foot_mode_time=torch.zeros(len(q), 2, device=self.device),
+            heading_rate=torch.zeros(len(q), device=self.device),
             foot_vel_xy=(foot_xy - self.prev_foot_xy) / self.dt,
             foot_height=torch.nan_to_num(foot_pos[..., 2] - ground[:, 1:]),
             contact_force=torch.nan_to_num(force),
@@ -333,6 +338,13 @@ class ParkourEnv(VecEnv):
         self.air_time = torch.where(s.foot_contact, torch.zeros_like(self.air_time), self.air_time)
         self.contact_time = torch.where(s.foot_contact, self.contact_time + self.dt, torch.zeros_like(self.contact_time))
         s.foot_mode_time = torch.where(s.foot_contact, self.contact_time, self.air_time)
+
+        # net heading rate over the last window (before the reward reads it)
+        yaw = yaw_of(s.base_quat)
+        slot = (self.episode_length_buf - 1) % self.heading_window
+        self.yaw_steps[torch.arange(n, device=dev), slot] = wrap_to_pi(yaw - self.prev_yaw)
+        self.prev_yaw = yaw
+        s.heading_rate = self.yaw_steps.sum(-1) / (self.episode_length_buf.clamp(max=self.heading_window) * self.dt)
 
         # terminations
         tc = cfg.terminations
@@ -557,6 +569,8 @@ class ParkourEnv(VecEnv):
         self.spawn_xy[ids] = xy
         self.prev_base_xy[ids] = xy
         self.prev_foot_xy[ids] = self._foot_xy()[ids]
+        self.yaw_steps[ids] = 0
+        self.prev_yaw[ids] = yaw_of(self.backend.state("qpos")[ids, 3:7].float())
         self.air_time[ids] = 0
         self.contact_time[ids] = 0
         self.episode_tracking[ids] = 0

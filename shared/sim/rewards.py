@@ -46,6 +46,11 @@ def track_ang_vel(cmd_wz: torch.Tensor, wz: torch.Tensor, std: float) -> torch.T
     return torch.exp(-((cmd_wz - wz) ** 2) / std**2)
 
 
+def track_heading_rate(cmd_wz: torch.Tensor, heading_rate: torch.Tensor, std: float) -> torch.Tensor:
+    """exp(-(cmd - heading rate)^2 / std^2): the net turn over the heading window, not the gait's yaw sway."""
+    return torch.exp(-((cmd_wz - heading_rate) ** 2) / std**2)
+
+
 def alive(terminated: torch.Tensor) -> torch.Tensor:
     """1 for envs that did not terminate this step."""
     return (~terminated).float()
@@ -163,6 +168,7 @@ TERMS: dict[str, RewardTerm] = {
     "velocity_progress": lambda s, c, x: velocity_progress(s.command[:, :2], s.base_lin_vel[:, :2],
                                                            c.progress_min_speed),
     "track_ang_vel": lambda s, c, x: track_ang_vel(s.command[:, 2], s.base_ang_vel[:, 2], c.tracking_std),
+    "track_heading_rate": lambda s, c, x: track_heading_rate(s.command[:, 2], s.heading_rate, c.tracking_std),
     "alive": lambda s, c, x: alive(x["terminated"]),
     "termination": lambda s, c, x: termination(x["terminated"]),
     "feet_air_time": lambda s, c, x: feet_air_time(s.foot_contact, s.foot_mode_time, s.moving, c.air_time_threshold),

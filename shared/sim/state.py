@@ -47,6 +47,9 @@ class MdpState:
     """[N, 2] air time (s) the foot had when it touched down (0 elsewhere)."""
     foot_mode_time: torch.Tensor
     """[N, 2] how long (s) each foot has been in its current mode: in contact, or in the air."""
+    heading_rate: torch.Tensor
+    """[N] net heading change per second over the last ``rewards.heading_window_s`` of the episode (rad/s):
+    the base yaw rate with the gait's in-cycle sway averaged out."""
     foot_vel_xy: torch.Tensor
     """[N, 2, 2] foot horizontal velocity (world)."""
     foot_height: torch.Tensor
