@@ -383,7 +383,7 @@ class ParkourEnv(VecEnv):
         self.commanded_distance += s.command[:, :2].norm(dim=-1) * self.dt
         self.prev_base_xy = base_xy
         self.prev_foot_xy = self._foot_xy()
-        self._update_commands(base_xy, yaw_of(s.base_quat))
+        self._update_commands(base_xy, yaw)
         s.command = self.command  # the observation carries the command for the next decision
         self._push()
         if self.step_observer is not None:

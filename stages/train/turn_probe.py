@@ -22,10 +22,9 @@ import click
 import torch
 
 from shared import policy_obs as pobs
-from shared.config import build, to_dict
 from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
 from shared.g1.description import CONTROL_DT
-from shared.sim import EnvConfig, ParkourEnv
+from shared.sim import ParkourEnv
 from shared.sim.rotations import yaw_of
 from stages.train.evaluate import FLAT_TERRAIN, eval_env_config, yaw_following
 
@@ -41,8 +40,7 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
     the envs alive."""
     commands = tuple(COMMANDS.values()) if commands is None else commands
     steps = max(1, round(seconds / CONTROL_DT))
-    cfg = to_dict(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, FLAT_TERRAIN))
-    env = ParkourEnv(build(EnvConfig, cfg, "turn_probe.env"))
+    env = ParkourEnv(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, FLAT_TERRAIN))
     held = torch.tensor([c for c in commands for _ in range(envs_per_command)], dtype=torch.float32,
                         device=env.device)
     env.velocity_mode[:] = True
@@ -91,9 +89,8 @@ def _with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
 def main(checkpoint: Path, envs: int, seconds: float) -> None:
     """Print the net heading rate of a train checkpoint (train_cfg.json one folder up) per command."""
     train_cfg = load_train_cfg(find_train_cfg(checkpoint))
-    env_cfg = dict(train_cfg["stage"]["env"])
-    env_cfg.pop("terrain", None)
-    probe_env = ParkourEnv(build(EnvConfig, to_dict(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN)), "env"))
+    env_cfg = train_cfg["stage"]["env"]  # its terrain is replaced by the flat grid
+    probe_env = ParkourEnv(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN))
     actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(), 29).eval()
     probe_env.close()
     for mode, stochastic in (("mean", False), ("sampled", True)):
