@@ -337,6 +337,39 @@ def test_discriminator_steps_only_while_its_accuracy_is_at_most_max_accuracy(acc
         build(AmpConfig, {"max_accuracy": 0.5})
 
 
+def test_amp_disabled_leaves_rewards_and_discriminator_alone(motion_file):
+    """amp.enabled false (a teacher): the task reward reaches GAE unchanged, D never steps or is scored,
+    and the actor and prediction head still learn."""
+    torch.manual_seed(0)
+    cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,
+                     amp_cfg={"enabled": False, "style_reward_weight": 0.5, "loss_coef": 0.1})
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    calls = []
+    for name in ("loss", "generator_loss", "style_reward"):
+        fn = getattr(alg.discriminator, name)
+        setattr(alg.discriminator, name, lambda *a, _fn=fn, _n=name, **k: calls.append(_n) or _fn(*a, **k))
+    d_before = [p.detach().clone() for p in alg.discriminator.parameters()]
+    actor_before = [p.detach().clone() for p in alg.actor.parameters()]
+    g = torch.Generator().manual_seed(3)
+    obs, task = make_obs(0), []
+    with torch.inference_mode():
+        for step in range(STEPS):
+            alg.act(obs)
+            obs = make_obs(step + 1)
+            task.append(torch.randn(NUM_ENVS, generator=g))
+            alg.process_env_step(obs, task[-1], torch.zeros(NUM_ENVS, dtype=torch.bool),
+                                 {"amp_terminal": torch.randn(NUM_ENVS, 67, generator=g)})
+        alg.compute_returns(obs)
+    torch.testing.assert_close(alg.storage.rewards.squeeze(-1), torch.stack(task))
+    losses = alg.update()
+    assert calls == []
+    assert all(torch.equal(a, b) for a, b in zip(d_before, alg.discriminator.parameters(), strict=True))
+    assert any(not torch.equal(a, b) for a, b in zip(actor_before, alg.actor.parameters(), strict=True))
+    assert losses["disc_step_fraction"] == 0.0 and "disc_accuracy" not in losses and "amp" not in losses
+    assert losses["prediction"] > 0 and "prediction_generator" not in losses
+    assert all(np.isfinite(v) for v in losses.values()), losses
+
+
 def test_style_reward_is_added_before_returns(motion_file):
     torch.manual_seed(0)
     cfg = runner_cfg("shared.models.parkourformer:ParkourFormerActor", motion_file,
@@ -576,6 +609,21 @@ def test_symmetry_augmentation_update(class_name, motion_file):
     assert all(np.isfinite(v) for v in losses.values()), losses
     assert losses["symmetry"] > 0 and ("prediction" in losses) == alg.predicts
     assert int(alg.critic.obs_normalizer.count) == 2 * STEPS * NUM_ENVS
+
+
+def test_logged_mirror_loss_runs_once_per_update_without_a_graph(motion_file):
+    """Augmentation without the mirror loss: |pi(M o) - M pi(o)|^2 is measured on the first mini-batch
+    only, under no_grad (rsl-rl's compute_loss would run a [2B] actor pass with autograd every mini-batch)."""
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), SYM_ENV, runner_cfg(
+        "shared.models.baselines:MLPActor", motion_file, symmetry_cfg=symmetry_cfg(True, 0.0)), "cpu")
+    seen = []
+    compute = alg.symmetry.compute_loss
+    alg.symmetry.compute_loss = lambda *a, **k: seen.append(torch.is_grad_enabled()) or compute(*a, **k)
+    rollout(alg)
+    losses = alg.update()
+    assert seen == [False]
+    assert losses["symmetry"] > 0
 
 
 def test_mirror_loss_makes_the_actor_equivariant(motion_file):

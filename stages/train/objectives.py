@@ -35,6 +35,10 @@ class PredictionConfig:
 class AmpConfig:
     """Discriminator and style-reward settings (``algorithm.amp_cfg``)."""
 
+    enabled: bool = True
+    """False: no style reward, no generator term and no discriminator step (D is still built, so
+    checkpoints keep one layout). For a teacher that DAgger distils: it needs no style, and D's update
+    is ~16% of a height-scan MLP iteration (benchmarks/train_iteration.py)."""
     motion_file: str | None = None
     """motions.parquet of motion_retarget (the runner sets it from the stage deps)."""
     frame_dt: float | None = 0.02

@@ -178,10 +178,11 @@ class JointPPO(PPO):
 
     def compute_returns(self, obs: TensorDict) -> None:
         """Add the style reward of every stored step, then rsl-rl's GAE."""
-        with torch.no_grad():
-            style = self.rollout_style_reward()  # [T, N]
-        self.style_reward_mean = float(style.mean())
-        self.storage.rewards += self.amp_cfg.style_reward_weight * self.amp_cfg.step_dt * style.unsqueeze(-1)
+        if self.amp_cfg.enabled:
+            with torch.no_grad():
+                style = self.rollout_style_reward()  # [T, N]
+            self.style_reward_mean = float(style.mean())
+            self.storage.rewards += self.amp_cfg.style_reward_weight * self.amp_cfg.step_dt * style.unsqueeze(-1)
         super().compute_returns(obs)
 
     def rollout_style_reward(self) -> torch.Tensor:
@@ -206,6 +207,7 @@ class JointPPO(PPO):
     def update(self) -> dict[str, float]:
         """PPO epochs over the rollout with L_pred, the generator term and one discriminator step per mini-batch."""
         sums: dict[str, float] = defaultdict(float)
+        logged_symmetry: float | None = None
         st: AmpRolloutStorage = self.storage  # type: ignore[assignment]
         pc, ac = self.prediction_cfg, self.amp_cfg
         generator = st.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs)
@@ -249,10 +251,15 @@ class JointPPO(PPO):
                     value_loss = (batch.returns - values).pow(2).mean()
                 loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
                 symmetry_loss = None
-                if self.symmetry:  # |pi(M o) - M pi(o)|^2 of the mean action: in the loss, or logged only
+                if self.symmetry and self.symmetry.use_mirror_loss:  # |pi(M o) - M pi(o)|^2 of the mean action
                     symmetry_loss = self.symmetry.compute_loss(self.actor, batch, batch_size)
-                    if self.symmetry.use_mirror_loss:
-                        loss = loss + self.symmetry.mirror_loss_coeff * symmetry_loss
+                    loss = loss + self.symmetry.mirror_loss_coeff * symmetry_loss
+                elif self.symmetry and num_updates == 0:
+                    # Logged only: once per update and without a graph. rsl-rl's compute_loss runs a full [2B]
+                    # actor pass with autograd every mini-batch, which more than doubled a small actor's forward
+                    # time (benchmarks/train_iteration.py with symmetry.augmentation).
+                    with torch.no_grad():
+                        logged_symmetry = self.symmetry.compute_loss(self.actor, batch, batch_size).item()
 
             # Prediction loss and AMP in float32 (the gradient penalty needs a double backward).
             history = batch.observations[st.amp_group][:batch_size].reshape(batch_size, st.history_frames, st.state_dim)
@@ -269,18 +276,21 @@ class JointPPO(PPO):
                 pred_loss = None
                 future = batch.real_future
                 window_weights = batch.prediction_mask.prod(dim=-1)  # windows made only of real frames
-            if not ac.window_future:  # D on the 8 real states alone
-                future, window_weights = future[:, :0], None
-            policy_windows = torch.cat([history, future], dim=1)  # [B, 10, 67] ([B, 8, 67] without the future)
-            real = (~crosses_reset(history)).float()  # windows past a reset teach D nothing about motion
-            window_weights = real if window_weights is None else window_weights * real
-            reference = self.reference.sample(ac.reference_batch_size or batch_size)
-            amp = self.discriminator.loss(reference, policy_windows, ac.grad_penalty_coef, window_weights)
+            amp = None
+            if ac.enabled:
+                if not ac.window_future:  # D on the 8 real states alone
+                    future, window_weights = future[:, :0], None
+                policy_windows = torch.cat([history, future], dim=1)  # [B, 10, 67] ([B, 8, 67] without the future)
+                real = (~crosses_reset(history)).float()  # windows past a reset teach D nothing about motion
+                window_weights = real if window_weights is None else window_weights * real
+                reference = self.reference.sample(ac.reference_batch_size or batch_size)
+                amp = self.discriminator.loss(reference, policy_windows, ac.grad_penalty_coef, window_weights)
             if pred_loss is not None and num_updates == 0 and pc.grad_norm_every and \
                     self.num_updates % pc.grad_norm_every == 0:
                 self.grad_norms = self._grad_norms(surrogate_loss, pc.loss_coef * pred_loss)
             generator_loss = None
-            if predicted is not None and ac.window_future and ac.grad_to_prediction and ac.loss_coef > 0:
+            if amp is not None and predicted is not None and ac.window_future and ac.grad_to_prediction and \
+                    ac.loss_coef > 0:
                 generator_loss = self.discriminator.generator_loss(torch.cat([history, predicted], dim=1))
                 loss = loss + ac.loss_coef * generator_loss
 
@@ -288,14 +298,17 @@ class JointPPO(PPO):
             loss.backward()
             # The generator term also left gradients on D: clear them before D's own loss.
             self.disc_optimizer.zero_grad()
-            amp["loss"].backward()
+            if amp is not None:
+                amp["loss"].backward()
             if self.is_multi_gpu:
                 self.reduce_parameters()
             nn.utils.clip_grad_norm_(self.actor.parameters(), self.max_grad_norm)
             nn.utils.clip_grad_norm_(self.critic.parameters(), self.max_grad_norm)
-            nn.utils.clip_grad_norm_(self.discriminator.parameters(), self.max_grad_norm)
+            disc_steps = False
+            if amp is not None:
+                nn.utils.clip_grad_norm_(self.discriminator.parameters(), self.max_grad_norm)
+                disc_steps = ac.max_accuracy >= 1.0 or self._mean_over_gpus(amp["accuracy"]) <= ac.max_accuracy
             self.optimizer.step()
-            disc_steps = ac.max_accuracy >= 1.0 or self._mean_over_gpus(amp["accuracy"]) <= ac.max_accuracy
             if disc_steps:
                 self.disc_optimizer.step()
 
@@ -303,11 +316,12 @@ class JointPPO(PPO):
             sums["surrogate"] += surrogate_loss.item()
             sums["value"] += value_loss.item()
             sums["entropy"] += entropy.mean().item()
-            sums["amp"] += amp["loss"].item()
-            sums["amp_grad_penalty"] += amp["grad_penalty"].item()
-            sums["disc_reference"] += amp["d_reference"].item()
-            sums["disc_policy"] += amp["d_policy"].item()
-            sums["disc_accuracy"] += amp["accuracy"].item()
+            if amp is not None:
+                sums["amp"] += amp["loss"].item()
+                sums["amp_grad_penalty"] += amp["grad_penalty"].item()
+                sums["disc_reference"] += amp["d_reference"].item()
+                sums["disc_policy"] += amp["d_policy"].item()
+                sums["disc_accuracy"] += amp["accuracy"].item()
             sums["disc_step_fraction"] += float(disc_steps)
             sums["prediction_valid_fraction"] += batch.prediction_mask.mean().item()
             if pred_loss is not None:
@@ -325,6 +339,8 @@ class JointPPO(PPO):
         st.clear()
         self.num_updates += 1
         losses = {key: value / max(num_updates, 1) for key, value in sums.items()}
+        if logged_symmetry is not None:
+            losses["symmetry"] = logged_symmetry  # the first mini-batch's (see above)
         losses["style_reward"] = self.style_reward_mean
         losses |= self.grad_norms
         self.last_losses = dict(losses)
