@@ -155,3 +155,14 @@ def test_warm_start_runs_before_ppo_and_reports(repo: Path) -> None:
     assert log.index("train: warm start") < log.index("Learning iteration")
     report = json.loads((repo / "artifacts/train/parkourformer/evaluation.json").read_text())
     assert report["warm_start_samples"] == 16.0 and math.isfinite(report["warm_start_action_mse_last"])
+
+
+def test_evaluation_json_writes_null_for_a_figure_of_no_env():
+    """NaN (e.g. yaw_following when every probe env fell) becomes null, so evaluation.json is strict JSON."""
+    from stages.train.stage import _nan_to_null
+
+    doc = _nan_to_null({"yaw_following": float("nan"), "rates": [0.5, float("-inf")], "mode": {"n": 4, "x": 1.5}})
+    assert doc == {"yaw_following": None, "rates": [0.5, None], "mode": {"n": 4, "x": 1.5}}
+    assert json.loads(json.dumps(doc, allow_nan=False)) == doc
+    with pytest.raises(ValueError):
+        json.dumps({"x": float("nan")}, allow_nan=False)

@@ -17,6 +17,7 @@ rsl-rl's on-policy loop over the batched MuJoCo env, and writes
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -149,7 +150,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         evals.close()
     # Written even when the evaluation is off: it is a declared out of the stage.
     report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, ev.steps) | warm
-    ctx.out("evaluation.json").write_text(json.dumps(report, indent=1))
+    ctx.out("evaluation.json").write_text(json.dumps(_nan_to_null(report), indent=1, allow_nan=False))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
@@ -180,6 +181,16 @@ def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, env
             print(f"train: turn probe at {when} ({mode}) heading rate (rad/s) {rates}  yaw following "
                   f"{yaw_following(e.turn):.2f}", flush=True)
     return out
+
+
+def _nan_to_null(x):
+    """NaN (a figure of no env, e.g. yaw_following when every probe env fell) -> None, so that
+    evaluation.json is strict JSON (json.dumps would write a bare NaN that most readers refuse)."""
+    if isinstance(x, dict):
+        return {k: _nan_to_null(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_nan_to_null(v) for v in x]
+    return None if isinstance(x, float) and not math.isfinite(x) else x
 
 
 def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int,
