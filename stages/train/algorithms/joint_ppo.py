@@ -29,6 +29,9 @@ policy window is added to the task reward as ``amp_cfg.style_reward_weight * amp
 no prediction head (Table 1 baselines) use the real next two states of the rollout instead (frames
 past an episode/rollout end hold the last valid state, and such windows are left out of D's loss).
 
+``amp_cfg.enabled`` false drops the style reward, the generator term and D's loss and step (a teacher
+for distillation needs no style); D is still built, so checkpoints keep one layout.
+
 Symmetry (``symmetry_cfg``, rsl-rl's ``Symmetry`` with ``stages.train.symmetry:augment``): every
 mini-batch gains its left-right mirror for the surrogate and the value loss, and/or the mirror loss
 |pi(M o) - M pi(o)|^2 on the mean action; L_pred, the generator term and D use the rollout's own
