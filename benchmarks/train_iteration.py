@@ -145,12 +145,12 @@ def instrument(env, runner, timers: Timers) -> None:
         backward = torch.Tensor.backward
         calls = [0]
 
-        per_batch = 2 if alg.amp_cfg.enabled else 1
+        with_d = alg.amp_cfg.enabled
 
         def counted(self, *a, **k):  # per mini-batch: the policy loss first, then the discriminator's (AMP on)
             calls[0] += 1
-            with timers.part("update_policy_backward" if calls[0] % per_batch == 1 % per_batch
-                             else "update_discriminator_backward"):
+            policy = not with_d or calls[0] % 2
+            with timers.part("update_policy_backward" if policy else "update_discriminator_backward"):
                 return backward(self, *a, **k)
 
         clip = torch.nn.utils.clip_grad_norm_

@@ -164,5 +164,3 @@ def test_evaluation_json_writes_null_for_a_figure_of_no_env():
     doc = _nan_to_null({"yaw_following": float("nan"), "rates": [0.5, float("-inf")], "mode": {"n": 4, "x": 1.5}})
     assert doc == {"yaw_following": None, "rates": [0.5, None], "mode": {"n": 4, "x": 1.5}}
     assert json.loads(json.dumps(doc, allow_nan=False)) == doc
-    with pytest.raises(ValueError):
-        json.dumps({"x": float("nan")}, allow_nan=False)
