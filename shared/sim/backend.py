@@ -13,8 +13,9 @@ from abc import ABC, abstractmethod
 import mujoco
 import torch
 
-STATE_FIELDS = ("qpos", "qvel", "ctrl")
-"""State the env writes: live, writable ``[N, n]`` tensors."""
+STATE_FIELDS = ("qpos", "qvel", "ctrl", "xfrc_applied")
+"""State the env writes: live, writable ``[N, ...]`` tensors (``xfrc_applied`` [N, nbody, 6]: world force,
+torque on each body, as set before a step)."""
 DERIVED_FIELDS = ("xpos", "xquat", "cfrc_ext", "actuator_force", "qacc", "cam_xpos", "cam_xmat", "site_xpos",
                   "sensordata")
 """Derived fields the env reads after a step: ``[N, ...]`` tensors refreshed by every call."""

@@ -237,6 +237,11 @@ class ParkourEnv(VecEnv):
         "tracking_vel" [N] (distill_eval's per-episode metrics read the last step of an episode here)."""
         self._depth_image: torch.Tensor | None = None
         self._step_count = 0
+        self.support = None
+        """Optional ``support(env) -> (body id, [N, 6] world force and torque)``, applied to that body over
+        each control step (``xfrc_applied``) and not read as contact: the train stage's assistive
+        curriculum (``stages/train/assist.py``). None everywhere else (evaluation, distillation, deploy).
+        Its optional ``level`` is logged, and its optional ``cost`` [N] (per second) is taken off the reward."""
 
         all_ids = torch.arange(n, device=dev)
         with torch_threads(cfg.torch_threads):
@@ -251,7 +256,9 @@ class ParkourEnv(VecEnv):
         qvel = torch.nan_to_num(b.state("qvel").float())
         foot_pos = b.derived("xpos")[:, self.foot_ids].float()  # [N, 2, 3]
         foot_xy = foot_pos[..., :2]
-        force = b.derived("cfrc_ext")[..., 3:].float().norm(dim=-1)  # [N, nbody]
+        # MuJoCo adds xfrc_applied to cfrc_ext: take it out, so that an applied wrench (the train stage's
+        # assistive support, a test's scripted push) is not read as contact
+        force = (b.derived("cfrc_ext")[..., 3:] - b.state("xfrc_applied")[..., :3]).float().norm(dim=-1)  # [N, nbody]
         # terrain under the pelvis and both feet in one bilinear lookup: [N, 3]
         ground = self.hmap.height_at(torch.cat([qpos[:, None, :2], foot_xy], dim=1))
         quat = qpos[:, 3:7]
@@ -314,6 +321,9 @@ class ParkourEnv(VecEnv):
             k = (self.episode_length_buf + 1) % len(self.gait_cycle)
             amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold)
             target = target + amp[:, None] * self.gait_cycle[k]
+        if self.support is not None:
+            body, wrench = self.support(self)
+            self.backend.state("xfrc_applied")[:, body] = wrench.to(self.backend.state("xfrc_applied").dtype)
         rc = cfg.randomization
         if rc.actuator_delay and rc.actuator_delay_steps[1] > 0 and not self.engine_delay:
             sched = randomization.ctrl_schedule(self.targets, target, self.delay, self.decimation).double()
@@ -365,6 +375,9 @@ class ParkourEnv(VecEnv):
 
         # rewards with the command the policy acted on
         reward, parts = rewards.compute(s, cfg.rewards, self.reward_consts | {"terminated": terminated}, self.dt)
+        support_cost = getattr(self.support, "cost", None)
+        if support_cost is not None:  # [N] per second: what the support charged for this step's help
+            reward = reward - support_cost * self.dt
         reward = torch.where(unstable, torch.zeros_like(reward), reward)
         if parts:
             self._reward_sum_buf += torch.stack([parts[k] for k in self.reward_sums])
@@ -398,6 +411,10 @@ class ParkourEnv(VecEnv):
         log = {"/env/unstable_resets": unstable.sum().float(), "/env/terminated": terminated.float().mean(),
                "/curriculum/mean_level": self.level.float().mean(),
                "/curriculum/command_level": self.command_level}
+        if self.support is not None:
+            log["/curriculum/support_level"] = torch.tensor(float(getattr(self.support, "level", 1.0)))
+            if support_cost is not None:
+                log["/reward/support_cost"] = (support_cost * self.dt).mean()
         if joint_trip is not None:
             log["/env/joint_limit_terminated"] = (joint_trip & ~unstable).float().mean()
         self.last_state = s

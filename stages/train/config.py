@@ -163,6 +163,55 @@ class WarmStartConfig:
 
 
 @dataclass
+class AssistConfig:
+    """Assistive support while training (off by default): a spring-damper on the pelvis that holds it up
+    and upright, annealed to nothing (the curriculum of Yu, Turk and Liu 2018, "Learning symmetric and
+    low-energy locomotion"). Evaluation, distillation and deploy never apply it."""
+
+    enabled: bool = False
+    """Apply the support to the training env (``stages/train/assist.py``)."""
+    anneal_iterations: tuple[int, int] = (100, 400)
+    """Full support up to the first iteration, none from the second, linear between."""
+    advance_episode_s: float | None = None
+    """Adaptive pace (None: the linear schedule alone): the level drops by ``level_step`` after an iteration
+    whose training episodes lasted at least this long on average (s), and holds otherwise; the
+    schedule above stays its ceiling, so the support is gone by its end either way."""
+    level_step: float = 0.01
+    """Level dropped per iteration under ``advance_episode_s``."""
+    cost: float = 0.0
+    """Reward charged per second for the help (0: none): ``cost`` x level x (|torque| / ``tilt_kp`` + lift /
+    weight), i.e. per radian of held tilt and per body weight of held lift, so the policy learns not to
+    lean on the support while it still catches the falls."""
+    height: float = 0.68
+    """Pelvis height above the terrain under it (m) below which the vertical spring pushes up (the
+    standing pose holds the pelvis at 0.76 m, so walking upright gets no lift)."""
+    height_kp: float = 3000.0
+    """Vertical stiffness (N/m): the robot's weight (~330 N) at 0.11 m below ``height``."""
+    height_kd: float = 300.0
+    """Vertical damping (N s/m) while the spring acts."""
+    max_lift: float = 1.0
+    """Cap of the upward force, in units of the robot's weight."""
+    tilt_kp: float = 200.0
+    """Restoring torque per radian of pelvis tilt (N m/rad), about the world's horizontal axes. Under
+    random actions (std 0.5) 100 kept 32 of 32 robots up for 10 s, 50 kept 6, 25 none: the anneal
+    passes from held to free over its second half."""
+    tilt_kd: float = 3.0
+    """Damping of the pelvis's roll and pitch rate (N m s/rad). The pelvis alone is light and the wrench is
+    held over the 4 physics steps of a control step, so a stiffer damper rings: at 20 the supported
+    robot fell in 0.2 s, at 2-10 none of 32 fell in 10 s under random actions (std 0.5)."""
+
+    def __post_init__(self) -> None:
+        a, b = self.anneal_iterations
+        require(0 <= a <= b, "anneal_iterations", f"must be 0 <= start <= end, got {self.anneal_iterations}")
+        require(min(self.height_kp, self.height_kd, self.tilt_kp, self.tilt_kd) >= 0, "height_kp",
+                "gains must be >= 0")
+        require(self.max_lift >= 0, "max_lift", "must be >= 0")
+        require(self.cost >= 0, "cost", "must be >= 0")
+        require(self.advance_episode_s is None or self.advance_episode_s > 0, "advance_episode_s", "must be > 0")
+        require(0 < self.level_step <= 1, "level_step", "must be in (0, 1]")
+
+
+@dataclass
 class TrainConfig:
     """The train stage."""
 
@@ -192,6 +241,7 @@ class TrainConfig:
     amp: AmpConfig = field(default_factory=AmpConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
+    assist: AssistConfig = field(default_factory=AssistConfig)
 
     def __post_init__(self) -> None:
         require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")

@@ -21,6 +21,9 @@ class TrainRunner(OnPolicyRunner):
             r = cc.ranges(self.env.command_level)
             infos = {**(infos or {}), "command_envelope": {k: [float(v[0]), float(v[1])] for k, v in r.items()}
                      | {"goal_speed_max": [0.0, float(cc.lin_vel_x[1])]}}
+        support = getattr(self.env, "support", None)
+        if support is not None and hasattr(support, "pace"):  # the assist's adaptive level (stages/train/assist.py)
+            infos = {**(infos or {}), "support_pace": float(support.pace)}
         super().save(path, infos)
 
     def load(self, path: str, load_cfg: dict | None = None, strict: bool = True,

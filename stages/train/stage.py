@@ -37,6 +37,7 @@ from shared.sim.config import EnvConfig
 from shared.sim.device import resolve_device
 from shared.sim.reference_init import ReferenceStates
 from stages.train import turn_probe
+from stages.train.assist import Support
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import EvalEnvs, Evaluation, yaw_following
@@ -108,7 +109,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
 
     train_cfg = cfg.rsl_rl_cfg(str(ctx.dep(MOTIONS)), device)
     ckpt_dir = ctx.out("checkpoints/x").parent
-    resume_it = 0
+    resume_it, resume_infos = 0, {}
     if rank == 0:
         train_cfg["logger"] = {"class_name": "stages.train.metrics:MetricsWriter",
                                "metrics_path": str(ctx.out("metrics.parquet")),
@@ -123,11 +124,14 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         src = ctx.repo_root / cfg.resume_from
         if not src.is_file():
             raise FileNotFoundError(f"train.resume_from: {cfg.resume_from} does not exist")
-        runner.load(str(src))
+        resume_infos = runner.load(str(src))
         resume_it = runner.current_learning_iteration
         print(f"train: resumed from {cfg.resume_from} at iteration {resume_it}", flush=True)
     if rank == 0:
         train_cfg["logger"]["first_iteration"] = resume_it
+    if cfg.assist.enabled:  # the training env's alone: EvalEnvs and every later stage build envs without it
+        env.support = Support(env, cfg.assist, cfg.num_steps_per_env, first_iteration=resume_it,
+                              pace=float(resume_infos.get("support_pace", 1.0)))
     warm = {}
     if cfg.warm_start.enabled and resume_it == 0:
         ws_env = build_warm_start_env(cfg, seed=cfg.seed + rank, device=device)
