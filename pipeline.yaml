@@ -276,17 +276,24 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
-    # `--to distill_eval` (teacher + student + evaluation) is sized for ~45 min on a quiet 2-core machine
-    # with the parkourformer row (built by `make run`); from a fresh clone it does not train
-    # train@parkourformer (an optional dep) and evaluates two policies, ~3 min less.
-    # Per-iteration costs measured on the shared machine (load from another engineer's benchmarks) beside
-    # ParkourFormer's own iteration in the same minutes, scaled by its quiet 6.3 s (11.4 s shared):
-    # train@teacher (MLP on the height scan, no depth), benchmarks/train_iteration.py --set model.actor=mlp
-    # --set model.perception=height_scan --set env.depth.enabled=false: 6.27 s shared -> ~3.5 s quiet;
-    # 320 iterations ~18.5 min + its before/after evaluation and export ~1.5 min = ~20 min.
+    # `--to distill_eval` (teacher + student + evaluation) is sized for <= 60 min on a quiet 2-core machine;
+    # from a fresh clone it does not train train@parkourformer (an optional dep) and evaluates two policies.
+    # train@teacher is the fastest-learning teacher measured here per wall-clock second (distill_eval README,
+    # "A cheaper teacher iteration" and "An alive bonus"): cpu_long's gait clock and reference cycle, actor
+    # and critic [256, 128, 64] with a small scan CNN, no AMP (DAgger distils actions, not style), an alive
+    # bonus of 3/s, yaw tracking 1.5; ~3.0 s per iteration quiet, 600 iterations ~30 min + its before/after
+    # evaluation and export ~1 min.
     train@teacher:
-      iterations: 320
-      save_interval: 80
+      iterations: 600
+      save_interval: 100
+      env:
+        gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0}
+        rewards: {gait_contact: 1.0, track_ang_vel: 1.5, alive: 3.0}
+      model:
+        init_noise_std: 0.5
+        actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
+        critic_hidden_dims: [256, 128, 64]
+      amp: {enabled: false}
     # distill, benchmarks/distill_iteration.py: 4.33 s shared (collection 2.6, update 1.7) -> ~2.4 s quiet
     # for 256 envs x 24 steps; 300 iterations ~12 min. p anneals from 1 to 0 over the first 40%.
     distill:

@@ -92,6 +92,23 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
             after["flat"]["speed_ratio"]
 
 
+def test_evaluate_checkpoint_repeats_the_stage_evaluation_of_that_iteration(repo: Path) -> None:
+    """The standalone protocol on the run's last checkpoint gives evaluation.json's figures, field for field."""
+    out = repo / "artifacts/train/parkourformer"
+    report = json.loads((out / "evaluation.json").read_text())
+    dst = repo / "artifacts/eval_model_1.json"
+    proc = subprocess.run([sys.executable, "-m", "stages.train.evaluate_checkpoint",
+                           str(out / "checkpoints/model_1.pt"), "--json", str(dst)],
+                          cwd=repo, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    assert "train: evaluation at model_1.pt (deterministic) all" in proc.stdout
+    got = json.loads(dst.read_text())
+    assert got["steps"] == report["steps"] == 10
+    figures = {k: v for k, v in report.items() if k.startswith(("survival_", "speed_ratio_", "tracking_",
+                                                                  "heading_rate_", "yaw_following"))}
+    assert len(figures) > 30 and {k: got[k] for k in figures} == figures
+
+
 def test_resume_continues_from_checkpoint(repo: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
                            "train@parkourformer", "-s",
@@ -159,8 +176,8 @@ def test_warm_start_runs_before_ppo_and_reports(repo: Path) -> None:
 
 def test_evaluation_json_writes_null_for_a_figure_of_no_env():
     """NaN (e.g. yaw_following when every probe env fell) becomes null, so evaluation.json is strict JSON."""
-    from stages.train.stage import _nan_to_null
+    from stages.train.evaluate_checkpoint import nan_to_null
 
-    doc = _nan_to_null({"yaw_following": float("nan"), "rates": [0.5, float("-inf")], "mode": {"n": 4, "x": 1.5}})
+    doc = nan_to_null({"yaw_following": float("nan"), "rates": [0.5, float("-inf")], "mode": {"n": 4, "x": 1.5}})
     assert doc == {"yaw_following": None, "rates": [0.5, None], "mode": {"n": 4, "x": 1.5}}
     assert json.loads(json.dumps(doc, allow_nan=False)) == doc

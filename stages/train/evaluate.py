@@ -16,6 +16,7 @@ the per-step figures over the steps an episode survived.
 
 Straight walks cannot show whether a policy turns on command; the stage adds the turn probe
 (``turn_probe.py``: held yaw commands on the flat grid) and its ``yaw_following``.
+``python -m stages.train.evaluate_checkpoint CHECKPOINT`` runs it on any checkpoint of a run.
 """
 
 from __future__ import annotations
@@ -203,3 +204,4 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
              "yaw_rate_error": float(yaw_err[i] / alive_steps[i]), "tracking": float(track[i] / alive_steps[i]),
              "distance": float(path[i]), "steps": float(survived[i]),
              "single_stance": float(single[i] / alive_steps[i])} for i in range(n)]
+

@@ -17,7 +17,6 @@ rsl-rl's on-policy loop over the batched MuJoCo env, and writes
 from __future__ import annotations
 
 import json
-import math
 import os
 from dataclasses import asdict
 from pathlib import Path
@@ -29,18 +28,17 @@ import torch
 
 from shared.config import build, to_dict
 from shared.deploy_metadata import deploy_metadata
-from shared.g1.description import CONTROL_DT
 from shared.models import export_onnx
 from shared.pipeline.context import StageContext
 from shared.sim import ParkourEnv
 from shared.sim.config import EnvConfig
 from shared.sim.device import resolve_device
 from shared.sim.reference_init import ReferenceStates
-from stages.train import turn_probe
 from stages.train.assist import Support
 from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
-from stages.train.evaluate import EvalEnvs, Evaluation, yaw_following
+from stages.train.evaluate import EvalEnvs, Evaluation
+from stages.train.evaluate_checkpoint import evaluate_policy, nan_to_null
 from stages.train.runner import TrainRunner
 from stages.train.warm_start import warm_start
 
@@ -154,7 +152,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         evals.close()
     # Written even when the evaluation is off: it is a declared out of the stage.
     report = _evaluation_report(before, after, resume_it, runner.current_learning_iteration, ev.steps) | warm
-    ctx.out("evaluation.json").write_text(json.dumps(_nan_to_null(report), indent=1, allow_nan=False))
+    ctx.out("evaluation.json").write_text(json.dumps(nan_to_null(report), indent=1, allow_nan=False))
 
     metrics = pq.read_table(ctx.out("metrics.parquet"))
     plot_curves(metrics, ctx.out("curves.png"), f"train: {cfg.model.actor}, {cfg.env.num_envs} envs")
@@ -167,34 +165,7 @@ def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, env
     """Run the fixed-protocol evaluation (and the turn probe) in every configured mode and print it."""
     if evals is None:
         return {}
-    ev, out = cfg.evaluation, {}
-    for mode in ev.modes:
-        policy, stochastic = runner.alg.get_policy(), mode == "stochastic"
-        e = evals.evaluate(policy, stochastic=stochastic)
-        if ev.turn_envs:
-            recs = turn_probe.probe(policy, env_cfg, None, ev.turn_envs,
-                                    ev.steps * CONTROL_DT, ev.seed, stochastic)
-            e.turn = [{"name": n} | r for n, r in zip(turn_probe.COMMANDS, recs, strict=True)]
-        out[mode] = e
-        for name, r in e.types.items():
-            print(f"train: evaluation at {when} ({mode}) {name:20s} survival {r.survival:.0%}  speed ratio "
-                  f"{r.speed_ratio:.2f}  yaw-rate error {r.yaw_rate_error:.2f}  tracking {r.tracking:.3f}  "
-                  f"distance {r.distance:.1f} m  ({r.episodes} episodes)", flush=True)
-        if e.turn:
-            rates = "  ".join(f"{r['name']} {r['heading_rate']:+.2f}" for r in e.turn)
-            print(f"train: turn probe at {when} ({mode}) heading rate (rad/s) {rates}  yaw following "
-                  f"{yaw_following(e.turn):.2f}", flush=True)
-    return out
-
-
-def _nan_to_null(x):
-    """NaN (a figure of no env, e.g. yaw_following when every probe env fell) -> None, so that
-    evaluation.json is strict JSON (json.dumps would write a bare NaN that most readers refuse)."""
-    if isinstance(x, dict):
-        return {k: _nan_to_null(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_nan_to_null(v) for v in x]
-    return None if isinstance(x, float) and not math.isfinite(x) else x
+    return evaluate_policy(runner.alg.get_policy(), evals, env_cfg, cfg.evaluation, when)
 
 
 def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluation], first: int, last: int,
