@@ -19,8 +19,6 @@ from shared.sim import ParkourEnv
 from shared.sim.rotations import quat_rotate
 from stages.train.config import AssistConfig
 
-GRAVITY = 9.81
-
 
 def anneal(iteration: float, start: int, end: int) -> float:
     """Support level in [0, 1]: 1 up to ``start``, 0 from ``end``, linear between."""
@@ -62,26 +60,30 @@ class Support:
         self.cfg, self.steps_per_iteration = cfg, steps_per_iteration
         self.steps = first_iteration * steps_per_iteration
         self.body = env.pelvis_id
-        self.weight = float(env.model.body_subtreemass[env.pelvis_id]) * GRAVITY
+        self.weight = float(env.model.body_subtreemass[env.pelvis_id] * abs(env.model.opt.gravity[2]))
+        """The robot's weight (N), from the model's mass and gravity."""
         self.pace = pace
         """The adaptive part of the level (1 without ``advance_episode_s``)."""
         self.level = min(pace, anneal(first_iteration, *cfg.anneal_iterations))
         """Support level of the last step, in [0, 1]."""
-        self._resets = 0
+        self._resets = torch.zeros((), dtype=torch.long, device=env.device)
         self.cost: torch.Tensor | None = None
         """[N] reward charged per second for the last step's help (``cfg.cost``), None when 0."""
 
     def _advance(self, env: ParkourEnv) -> None:
         """Count the envs reset by the last step; at an iteration's end, drop the pace if its episodes were long."""
-        self._resets += int((env.episode_length_buf == 0).sum())
-        if self.steps % self.steps_per_iteration or self.cfg.advance_episode_s is None:
+        if self.cfg.advance_episode_s is None:
             return
+        self._resets += (env.episode_length_buf == 0).sum()  # on the device: read once per iteration, below
+        if self.steps % self.steps_per_iteration:
+            return
+        resets = int(self._resets)
         if self.steps:  # an iteration just ended: its mean episode length from the hazard of a reset
             steps = env.num_envs * self.steps_per_iteration
-            episode_s = steps / self._resets * env.dt if self._resets else float("inf")
+            episode_s = steps / resets * env.dt if resets else float("inf")
             if episode_s >= self.cfg.advance_episode_s:
                 self.pace = max(self.pace - self.cfg.level_step, 0.0)
-        self._resets = 0
+        self._resets.zero_()
 
     def __call__(self, env: ParkourEnv) -> tuple[int, torch.Tensor]:
         self._advance(env)
