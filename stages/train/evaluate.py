@@ -204,4 +204,3 @@ def _rollout(env: ParkourEnv, policy: torch.nn.Module, steps: int, stochastic: b
              "yaw_rate_error": float(yaw_err[i] / alive_steps[i]), "tracking": float(track[i] / alive_steps[i]),
              "distance": float(path[i]), "steps": float(survived[i]),
              "single_stance": float(single[i] / alive_steps[i])} for i in range(n)]
-
