@@ -26,6 +26,9 @@ def deploy_metadata(actor: str, depth: DepthConfig, env: ParkourEnv) -> dict:
     return {
         "command_envelope": command_envelope(env),
         "joint_names": list(g1.JOINT_NAMES),
+        # the joints the action drives, in action order (env.action_joints; the rest hold the default pose)
+        "action_joints": (list(g1.JOINT_NAMES) if env.driven_ids is None else
+                          [g1.JOINT_NAMES[i] for i in env.driven_ids.tolist()]),
         "kp": a.kp.tolist(), "kd": a.kd.tolist(), "effort_limit": a.effort_limit.tolist(),
         "action_scale": a.action_scale.tolist(), "default_joint_pos": g1.DEFAULT_JOINT_POS.tolist(),
         "control_dt": g1.CONTROL_DT, "sim_dt": g1.SIM_DT,

@@ -542,3 +542,21 @@ def test_a_gait_reference_bundle_adds_the_cycle_to_the_target_as_the_env_does(tm
 
     with pytest.raises(PolicyError, match="reference_cycle: expected \\[40, 29\\]"):
         make_bundle(bad, gait_reference=offsets[:30])
+
+
+def test_a_policy_that_drives_only_some_joints_is_refused_naming_action_joints(tmp_path: Path) -> None:
+    """train's env.action_joints (e.g. the 12 leg joints) gives fewer actions than the runtime maps."""
+    import onnx
+    from deploy_policies import export_policy
+
+    from stages.deploy.bundle_writer import PolicyError, read_policy
+
+    path = export_policy(tmp_path / "policy.onnx")
+    _, meta = read_policy(path)  # train's full layout: action_joints defaults to joint_names
+    assert meta.get("action_joints", meta["joint_names"]) == meta["joint_names"]
+    proto = onnx.load(str(path))
+    p = proto.metadata_props.add()
+    p.key, p.value = "action_joints", json.dumps(list(g1.JOINT_NAMES[:12]))
+    onnx.save(proto, str(path))
+    with pytest.raises(PolicyError, match="action_joints: the policy drives 12 of the 29 joints"):
+        read_policy(path)

@@ -689,6 +689,30 @@ def test_encoder_offsets_shift_what_the_policy_reads_and_what_the_pd_holds() -> 
     torch.testing.assert_close(env.backend.state("ctrl").float(), env.default_joint_pos + a * env.action_scale - d)
 
 
+LEGS = [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
+
+
+def test_action_joints_drive_only_the_named_joints_and_hold_the_rest() -> None:
+    """env.action_joints = the 12 leg joints: a [N, 12] action moves the legs' PD targets, the other 17
+    stay at the default pose, and the observation's last action still has all 29 (the held at 0)."""
+    env = make_env(2, action_joints=LEGS)
+    assert env.num_actions == 12 and env.driven_ids.tolist() == list(range(12))
+    with pytest.raises(ValueError, match=r"expected shape \(2, 12\)"):
+        env.step(torch.zeros(2, 29))
+    a = torch.linspace(-0.5, 0.5, 12).repeat(2, 1)
+    env.step(a)
+    ctrl = env.backend.state("ctrl").float()
+    torch.testing.assert_close(ctrl[:, :12], env.default_joint_pos[:12] + a * env.action_scale[:12])
+    torch.testing.assert_close(ctrl[:, 12:], env.default_joint_pos[12:].expand(2, 17))
+    frame = env.get_observations()["policy"].view(2, pobs.HISTORY, pobs.OBS_DIM)[:, -1]
+    last = frame[:, pobs.SLICES["last_action"]] / pobs.SCALES["last_action"]
+    torch.testing.assert_close(last, torch.cat([a, torch.zeros(2, 17)], dim=-1))
+    with pytest.raises(ConfigError, match="action_joints: '.*_elbow' matches no G1 joint"):
+        build(EnvConfig, {"action_joints": [".*_elbow"]})  # full match: the joints are '*_elbow_joint'
+    with pytest.raises(ConfigError, match="action_joints: lists no joint"):
+        build(EnvConfig, {"action_joints": []})
+
+
 def test_command_curriculum_widens_the_velocity_ranges() -> None:
     from shared.sim.config import CommandConfig
 

@@ -46,6 +46,7 @@ from shared.g1.description import (
     URDF_EFFORT_LIMIT,
     joint_array,
     scaled_joint_range,
+    select_joints,
 )
 from shared.g1.names import (
     CAMERA,
@@ -102,7 +103,7 @@ __all__ = [
     "FOOT_SPHERE_CENTERS", "FOOT_SPHERE_RADIUS", "HAND_BODIES", "HAND_LINKS", "HAND_OFFSETS", "IMU_POS",
     "JOINT_INDEX", "JOINT_LOWER", "JOINT_NAMES", "JOINT_UPPER", "JOINT_VELOCITY_LIMIT", "NUM_JOINTS",
     "PELVIS_BODY", "PELVIS_IMU_POS", "SIM_DT", "SOFT_JOINT_LOWER", "SOFT_JOINT_UPPER", "SOFT_LIMIT_FACTOR",
-    "TORSO_BODY", "URDF_EFFORT_LIMIT", "joint_array", "scaled_joint_range",
+    "TORSO_BODY", "URDF_EFFORT_LIMIT", "joint_array", "scaled_joint_range", "select_joints",
     "CAMERA", "FLOOR_GEOM", "FOOT_GEOMS", "FOOT_SITES", "FREE_JOINT", "GROUND_GROUP", "HAND_SITES",
     "IMU_SITE", "KEYFRAME", "PELVIS_IMU_SITE", "ROBOT_COLLISION_GROUP", "TERRAIN_GEOM", "VISUAL_GROUP",
     "FOOT_FRAMES", "HAND_FRAMES", "build_pinocchio_model", "mujoco_qpos_to_pinocchio", "pinocchio_q_to_mujoco",

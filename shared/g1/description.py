@@ -7,6 +7,8 @@ All arrays are read-only; copy before editing (``DEFAULT_JOINT_POS.copy()``).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from shared.g1.urdf import UrdfRobot, link_pose, parse_urdf, urdf_path
@@ -61,6 +63,22 @@ def joint_array(values: dict[str, float], default: float = 0.0) -> np.ndarray:
     if unknown:
         raise KeyError(f"unknown G1 joint name(s): {unknown}")
     return np.array([values.get(n, default) for n in JOINT_NAMES], dtype=np.float64)
+
+
+def select_joints(patterns: list[str] | tuple[str, ...], key: str = "joints") -> tuple[int, ...]:
+    """Indices (JOINT_NAMES order) of the joints whose names fully match any of ``patterns`` (regexes);
+    a pattern that matches no joint raises ValueError naming ``key`` and the pattern."""
+    chosen: set[int] = set()
+    for pat in patterns:
+        try:
+            rx = re.compile(pat)
+        except re.error as e:
+            raise ValueError(f"{key}: {pat!r} is not a valid regex ({e})") from None
+        hits = {i for i, n in enumerate(JOINT_NAMES) if rx.fullmatch(n)}
+        if not hits:
+            raise ValueError(f"{key}: {pat!r} matches no G1 joint (names like {JOINT_NAMES[0]!r})")
+        chosen |= hits
+    return tuple(sorted(chosen))
 
 
 DEFAULT_POSE: dict[str, float] = {

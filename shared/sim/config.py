@@ -569,6 +569,12 @@ class EnvConfig:
     """Seed of every random draw in the env."""
     action_clip: float = 100.0
     """Actions are clipped to +-action_clip before scaling."""
+    action_joints: list[str] | None = None
+    """The joints the policy drives, as regexes over the G1 joint names (full match); the others hold
+    the default pose (plus the reference cycle's offsets when it is on) under their PD. The action then
+    has one entry per driven joint, in joint order; the env's observations and rewards still see all 29
+    (the held ones at 0). None: all 29. unitree_rl_gym trains the G1 on its 12 leg joints:
+    [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]."""
     torch_threads: int = 1
     """Torch intra-op threads inside env calls (restored after). MuJoCo's batch threads keep the
     cores busy between calls, and a second torch thread then stalls every parallel op (measured
@@ -590,6 +596,14 @@ class EnvConfig:
         require(self.warp_nconmax >= 0 and self.warp_njmax >= 0, "warp_nconmax", "buffer sizes must be >= 0")
         require(self.torch_threads >= 1, "torch_threads", f"must be >= 1, got {self.torch_threads}")
         require(self.action_clip > 0, "action_clip", f"must be > 0, got {self.action_clip}")
+        if self.action_joints is not None:
+            from shared.g1 import select_joints  # not at the top: shared.g1 loads the URDF
+
+            require(len(self.action_joints) > 0, "action_joints", "lists no joint (None drives all 29)")
+            try:
+                select_joints(self.action_joints, "action_joints")
+            except ValueError as e:
+                require(False, "action_joints", str(e).removeprefix("action_joints: "))
         require(self.gait.reference_clip is None or self.gait.clock, "gait.reference_clip",
                 "a reference cycle follows the gait clock: set env.gait.clock: true so the policy sees its phase")
         for term in ("gait_contact", "gait_clearance"):

@@ -42,6 +42,7 @@ from shared.g1 import (
     TORSO_BODY,
     build_mujoco_spec,
     scaled_joint_range,
+    select_joints,
 )
 from shared.heightfield import Heightfield
 from shared.sim import commands, curriculum, gait, observations, randomization, rewards, terminations
@@ -84,7 +85,10 @@ class ParkourEnv(VecEnv):
         """The env config (rsl-rl stores it with the run)."""
         self.device = torch.device(cfg.device)
         self.num_envs = cfg.num_envs
-        self.num_actions = NUM_JOINTS
+        self.driven_ids = (None if cfg.action_joints is None else
+                           torch.tensor(select_joints(cfg.action_joints, "action_joints"), device=self.device))
+        """Indices of the joints the policy drives (None: all 29); ``cfg.action_joints``."""
+        self.num_actions = NUM_JOINTS if self.driven_ids is None else len(self.driven_ids)
         self.dt = CONTROL_DT
         """Control step (s)."""
         self.decimation = DECIMATION
@@ -302,8 +306,16 @@ class ParkourEnv(VecEnv):
             self._obs = self._observe(self._read_state(), all_ids)
         return self._obs
 
+    def joint_action(self, actions: torch.Tensor) -> torch.Tensor:
+        """[N, 29] the per-joint action of a policy action [N, num_actions] (held joints at 0)."""
+        if self.driven_ids is None:
+            return actions
+        full = torch.zeros(actions.shape[0], NUM_JOINTS, dtype=actions.dtype, device=actions.device)
+        full[:, self.driven_ids] = actions
+        return full
+
     def step(self, actions: torch.Tensor) -> tuple[TensorDict, torch.Tensor, torch.Tensor, dict]:
-        """Apply actions [N, 29] for one control step (4 physics steps); see the module docstring."""
+        """Apply actions [N, num_actions] for one control step (4 physics steps); see the module docstring."""
         with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
             return self._step(actions)
 
@@ -311,7 +323,8 @@ class ParkourEnv(VecEnv):
         cfg, dev, n = self.cfg, self.device, self.num_envs
         if actions.shape != (n, self.num_actions):
             raise ValueError(f"actions: expected shape {(n, self.num_actions)}, got {tuple(actions.shape)}")
-        a = torch.nan_to_num(actions.to(dev, torch.float32)).clamp(-cfg.action_clip, cfg.action_clip)
+        a = self.joint_action(torch.nan_to_num(actions.to(dev, torch.float32)).clamp(-cfg.action_clip,
+                                                                                      cfg.action_clip))  # [N, 29]
         self.last_actions = self.actions
         self.actions = a
         # Encoder calibration offsets: the robot's PD acts on the angle it reads (true + offset), so
@@ -610,7 +623,7 @@ class ParkourEnv(VecEnv):
     def replay_reference(self, ref: ReferenceStates, frames: torch.Tensor, origins: torch.Tensor,
                          command: torch.Tensor, action: torch.Tensor, fresh: torch.Tensor) -> TensorDict:
         """Kinematic replay (behaviour cloning): set env i to reference frame ``frames[i]``, laid out from its
-        tile spawn where frame ``origins[i]`` would stand, with ``command`` [N, 3] and ``action`` [N, 29] as
+        tile spawn where frame ``origins[i]`` would stand, with ``command`` [N, 3] and ``action`` [N, num_actions] as
         the action just applied, and observe it as a step would (no physics step, reward or reset).
         ``fresh`` [N] bool starts a new history, as a reset does."""
         with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
@@ -635,7 +648,7 @@ class ParkourEnv(VecEnv):
                                   ref.joint_vel[frames]], dim=-1).to(qvel.dtype))
             b.forward(all_ids)
             self.last_actions = self.actions
-            self.actions = action.to(dev, torch.float32).clone()  # the env updates its buffers in place
+            self.actions = self.joint_action(action.to(dev, torch.float32)).clone()  # updated in place later
             self.command = command.to(dev, torch.float32).clone()
             ids = fresh.nonzero(as_tuple=False).flatten()
             if self.depth_camera is not None and len(ids):

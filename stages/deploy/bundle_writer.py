@@ -63,6 +63,11 @@ def read_policy(path: Path) -> tuple[onnx.ModelProto, dict[str, Any]]:
     unknown = [j for j in meta["joint_names"] if j not in SDK_INDEX]
     if unknown:
         raise PolicyError(f"{path}: metadata joint_names: not G1 joints: {unknown}")
+    driven = meta.get("action_joints", meta["joint_names"])
+    if driven != meta["joint_names"]:  # the runtime maps one action entry per joint_names entry
+        raise PolicyError(f"{path}: metadata action_joints: the policy drives {len(driven)} of the {n} joints "
+                          "(train's env.action_joints); the deploy runtime needs one action per joint: "
+                          "train it with env.action_joints: null")
     return model, meta
 
 

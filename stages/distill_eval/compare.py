@@ -53,7 +53,7 @@ def evaluate_instance(name: str, folder: Path, cfg: CompareConfig, terrain: Path
     train_cfg = load_train_cfg(folder / "train_cfg.json")
     setting = parse_setting(cfg.noise)
     run = make_eval_env(env_config(train_cfg, terrain, tiles), cfg.protocol, setting.overrides, cfg.nthread)
-    actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), 29).to(run.env.device)
+    actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions).to(run.env.device)
     print(f"tables: {name} ({file.name}): {len(run.cells)} cells x {cfg.protocol.episodes} episodes", flush=True)
     recs = rollout(run.env, TorchPolicy(actor), run.cells, cfg.protocol.episodes, cfg.protocol.seed)
     run.env.close()

@@ -255,6 +255,9 @@ class TrainConfig:
         require(not (self.warm_start.enabled and self.env.gait.reference_clip is not None), "warm_start.enabled",
                 "the warm start's labels hold the PD target around the default pose; with env.gait.reference_clip "
                 "the action is a residual around the reference cycle")
+        for on, key in ((self.symmetry.enabled, "symmetry"), (self.warm_start.enabled, "warm_start.enabled")):
+            require(not on or self.env.action_joints is None, key, "mirrors / labels all 29 joints' actions; "
+                    "env.action_joints drives only some: set env.action_joints: null")
         max_steps = round(self.env.terminations.episode_length_s / CONTROL_DT)
         require(self.evaluation.steps <= max_steps, "evaluation.steps",
                 f"must be <= the episode length ({max_steps} steps), got {self.evaluation.steps}")

@@ -91,7 +91,8 @@ def main(checkpoint: Path, envs: int, seconds: float) -> None:
     train_cfg = load_train_cfg(find_train_cfg(checkpoint))
     env_cfg = train_cfg["stage"]["env"]  # its terrain is replaced by the flat grid
     probe_env = ParkourEnv(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN))
-    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(), 29).eval()
+    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(),
+                                  probe_env.num_actions).eval()
     probe_env.close()
     for mode, stochastic in (("mean", False), ("sampled", True)):
         recs = probe(actor, env_cfg, envs_per_command=envs, seconds=seconds, stochastic=stochastic)
