@@ -283,10 +283,16 @@ profiles:
     # and critic [256, 128, 64] with a small scan CNN, no AMP (DAgger distils actions, not style), an alive
     # bonus of 3/s, yaw tracking 1.5; ~3.0 s per iteration quiet, 600 iterations ~30 min + its before/after
     # evaluation and export ~1 min.
+    # The policy drives the 12 leg joints only (unitree_rl_gym's G1 action; waist and arms hold the default
+    # pose plus the reference cycle) and episodes end at 0.6 rad of tilt or 0.6 m of pelvis height (the
+    # evaluations still judge falls at 1.0 rad / 0.5 m): each +19% protocol episode length at iteration
+    # 200 from scratch, one seed each (distill_eval README, "Fewer driven joints").
     train@teacher:
       iterations: 600
       save_interval: 100
       env:
+        action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
+        terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0}
         rewards: {gait_contact: 1.0, track_ang_vel: 1.5, alive: 3.0}
       model:

@@ -62,6 +62,20 @@ def test_eval_env_config_is_a_straight_velocity_protocol() -> None:
     assert cfg.reference_init.probability == 0.0 and cfg.terminations.episode_length_s >= 10.0
 
 
+
+def test_both_protocols_judge_falls_by_the_default_terminations() -> None:
+    """A config trained with stricter terminations (tilt 0.6 rad, pelvis 0.6 m) is scored on the defaults'
+    (1.0 rad, 0.5 m), by train's evaluation and by the distill_eval harness alike."""
+    from shared.evaluation import Protocol
+    from shared.evaluation.protocol import eval_env_config as harness_env_config
+
+    strict = dict(QUIET, terminations={"max_tilt": 0.6, "min_base_height": 0.6, "joint_limit_ratio": 1.05})
+    for tc in (eval_env_config(strict, 2, 100, (0.5, 0.5), seed=0).terminations,
+               harness_env_config(strict, Protocol(), {}, 2).terminations):
+        assert (tc.max_tilt, tc.min_base_height) == (1.0, 0.5)
+        assert tc.joint_limit_ratio == 1.05  # the rest of the training env's terminations stay
+
+
 def test_falling_standing_and_carried_policies_are_told_apart() -> None:
     ev = flat_evals()
     env = ev.parts[0][0]

@@ -25,7 +25,7 @@ import torch
 from tensordict import TensorDict
 
 from shared.config import build, to_dict
-from shared.evaluation.protocol_config import Protocol
+from shared.evaluation.protocol_config import JUDGED_FALLS, Protocol
 from shared.g1 import ACTUATORS, SOFT_JOINT_LOWER, SOFT_JOINT_UPPER
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim import terminations as term
@@ -72,7 +72,7 @@ def eval_env_config(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str
     cfg.setdefault("commands", {})["standing_fraction"] = 0.0
     cfg["commands"]["velocity_fraction"] = 0.0  # every episode steers to its tile's goals
     cfg.setdefault("reference_init", {})["probability"] = 0.0  # every episode starts at the spawn, default pose
-    cfg.setdefault("terminations", {})["episode_length_s"] = protocol.episode_length_s
+    cfg["terminations"] = {**cfg.get("terminations", {}), **JUDGED_FALLS, "episode_length_s": protocol.episode_length_s}
     depth = cfg.setdefault("depth", {})
     depth["noise"] = {**depth.get("noise", {}), **noise, "own_generator": True}
     return build(EnvConfig, cfg, "distill_eval.env")

@@ -6,6 +6,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from shared.config import require
+from shared.sim.config import TerminationConfig
+
+JUDGED_FALLS: dict[str, float] = {"max_tilt": TerminationConfig.max_tilt,
+                                  "min_base_height": TerminationConfig.min_base_height}
+"""The falls every policy is judged by (the env's default terminations, FACTS §5), whatever its training
+env ended episodes at: a config that trains with stricter ones (lost episodes end sooner) is not scored
+on them, so its figures compare with everyone else's."""
 
 
 @dataclass

@@ -30,6 +30,7 @@ import torch
 from shared import policy_obs as pobs
 from shared.config import build, to_dict
 from shared.evaluation import Protocol, grid_cells
+from shared.evaluation.protocol_config import JUDGED_FALLS
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.tiles import load_tiles
 
@@ -102,7 +103,7 @@ def eval_env_config(env: dict, num_envs: int, steps: int, speed: tuple[float, fl
                        "lin_vel_y_range": straight, "initial_lin_vel_y": straight, "yaw_rate_range": straight,
                        "initial_yaw_rate": straight, "resample_s": (1e6, 1e6), "stand_threshold": 0.0}
     cfg["reference_init"] = {**cfg.get("reference_init", {}), "probability": 0.0}
-    cfg["terminations"] = {**cfg.get("terminations", {}), "episode_length_s": steps * 0.02 + 0.02}
+    cfg["terminations"] = {**cfg.get("terminations", {}), **JUDGED_FALLS, "episode_length_s": steps * 0.02 + 0.02}
     if terrain is not None:
         cfg["terrain"] = dict(terrain)
     return build(EnvConfig, cfg, "train.evaluation.env")
