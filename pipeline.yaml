@@ -218,6 +218,9 @@ profiles:
       ppo: {num_learning_epochs: 1, num_mini_batches: 2}
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10, episodes: 1}
+    # as cpu's teacher: the 12 leg joints, so the chain runs a 12-action teacher, student and harness
+    train@teacher:
+      env: {action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]}
     evaluate:
       # the checkpoint and its ONNX export side by side (the ONNX row as an ablation: Table 3 is written too)
       policies: [{path: artifacts/train/parkourformer/checkpoints, name: smoke_pt},
@@ -281,12 +284,14 @@ profiles:
     # train@teacher is the fastest-learning teacher measured here per wall-clock second (distill_eval README,
     # "A cheaper teacher iteration" and "An alive bonus"): cpu_long's gait clock and reference cycle, actor
     # and critic [256, 128, 64] with a small scan CNN, no AMP (DAgger distils actions, not style), an alive
-    # bonus of 3/s, yaw tracking 1.5; ~3.0 s per iteration quiet, 600 iterations ~30 min + its before/after
-    # evaluation and export ~1 min.
+    # bonus of 3/s, yaw tracking 1.5.
     # The policy drives the 12 leg joints only (unitree_rl_gym's G1 action; waist and arms hold the default
     # pose plus the reference cycle) and episodes end at 0.6 rad of tilt or 0.6 m of pelvis height (the
     # evaluations still judge falls at 1.0 rad / 0.5 m): each +19% protocol episode length at iteration
-    # 200 from scratch, one seed each (distill_eval README, "Fewer driven joints").
+    # 200 from scratch, one seed each; together, flat / rough / slope survival (mean action) at 599 is
+    # 100 / 94 / 75% against 50 / 19 / 6% before
+    # (distill_eval README, "Fewer driven joints"). Timed: 1,939 s with both evaluations (~3.1 s per
+    # iteration); the whole `--to distill_eval` 56.8 min.
     train@teacher:
       iterations: 600
       save_interval: 100

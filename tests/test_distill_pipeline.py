@@ -17,6 +17,8 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 
+from shared import g1
+
 ROOT = Path(__file__).resolve().parents[1]
 pytestmark = pytest.mark.slow
 
@@ -74,6 +76,11 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert (out / "distill_curves.png").stat().st_size > 1000
     meta = {p.key: p.value for p in onnx.load(str(out / "policy.onnx")).metadata_props}
     assert meta["inputs"] == "history, depth" and "kp" in meta and json.loads(meta["control_dt"]) == 0.02
+    # the smoke teacher, like cpu's, drives the 12 leg joints: so does its student, and its export says so
+    legs = [n for n in g1.JOINT_NAMES if n.split("_")[1] in ("hip", "knee", "ankle")]
+    assert teacher_cfg["stage"]["env"]["action_joints"] and json.loads(meta["action_joints"]) == legs
+    out_shape = [d.dim_value for d in onnx.load(str(out / "policy.onnx")).graph.output[0].type.tensor_type.shape.dim]
+    assert out_shape[1:] == [12]
 
     ev = pq.read_table(dst / "artifacts/distill_eval/eval.parquet").to_pylist()
     models = {r["model"]: r["perception"] for r in ev}

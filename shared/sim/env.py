@@ -623,8 +623,9 @@ class ParkourEnv(VecEnv):
     def replay_reference(self, ref: ReferenceStates, frames: torch.Tensor, origins: torch.Tensor,
                          command: torch.Tensor, action: torch.Tensor, fresh: torch.Tensor) -> TensorDict:
         """Kinematic replay (behaviour cloning): set env i to reference frame ``frames[i]``, laid out from its
-        tile spawn where frame ``origins[i]`` would stand, with ``command`` [N, 3] and ``action`` [N, num_actions] as
-        the action just applied, and observe it as a step would (no physics step, reward or reset).
+        tile spawn where frame ``origins[i]`` would stand, with ``command`` [N, 3] and ``action``
+        [N, num_actions] as the action just applied, and observe it as a step would (no physics step,
+        reward or reset).
         ``fresh`` [N] bool starts a new history, as a reset does."""
         with torch.inference_mode(), torch_threads(self.cfg.torch_threads):
             n, dev = self.num_envs, self.device
