@@ -39,6 +39,28 @@ def test_joint_mirror_swaps_sides_and_negates_roll_and_yaw() -> None:
     assert sign[J.index("waist_pitch_joint")] == 1.0 and sign[J.index("left_ankle_pitch_joint")] == 1.0
 
 
+def test_a_leg_only_action_mirrors_within_the_legs_and_an_unpaired_set_is_refused() -> None:
+    """env.action_joints = the 12 legs: the action mirror is the 29-joint mirror restricted to them."""
+    from shared.config import ConfigError
+    from stages.train.config import TrainConfig
+    from stages.train.symmetry import action_mirror
+
+    legs = tuple(range(12))
+    m, full = Mirror(False, (17, 11), driven=legs), Mirror(False, (17, 11))
+    a = torch.randn(6, 12, generator=torch.Generator().manual_seed(0))
+    padded = torch.cat([a, torch.zeros(6, 17)], dim=-1)
+    torch.testing.assert_close(m.actions(a), full.actions(padded)[:, :12])
+    torch.testing.assert_close(m.actions(m.actions(a)), a)
+    assert action_mirror(legs)[0][J.index("left_knee_joint")] == J.index("right_knee_joint")
+    with pytest.raises(ValueError, match="drives \\['left_knee_joint'\\] without their mirrored joints"):
+        action_mirror((J.index("left_knee_joint"),))
+    env = {"action_joints": [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]}
+    assert build(TrainConfig, {"symmetry": {"augmentation": True}, "env": env}, "train").symmetry.enabled
+    with pytest.raises(ConfigError, match="train.symmetry: env.action_joints drives \\['left_knee_joint'\\]"):
+        build(TrainConfig, {"symmetry": {"augmentation": True}, "env": {"action_joints": ["left_knee_joint"]}},
+              "train")
+
+
 @pytest.mark.parametrize("gait_clock", [False, True])
 def test_mirror_is_an_involution_on_every_group(gait_clock: bool) -> None:
     m = Mirror(gait_clock, (17, 11))

@@ -255,9 +255,16 @@ class TrainConfig:
         require(not (self.warm_start.enabled and self.env.gait.reference_clip is not None), "warm_start.enabled",
                 "the warm start's labels hold the PD target around the default pose; with env.gait.reference_clip "
                 "the action is a residual around the reference cycle")
-        for on, key in ((self.symmetry.enabled, "symmetry"), (self.warm_start.enabled, "warm_start.enabled")):
-            require(not on or self.env.action_joints is None, key, "mirrors / labels all 29 joints' actions; "
-                    "env.action_joints drives only some: set env.action_joints: null")
+        require(not self.warm_start.enabled or self.env.action_joints is None, "warm_start.enabled",
+                "labels all 29 joints' actions; env.action_joints drives only some: set env.action_joints: null")
+        if self.symmetry.enabled and self.env.action_joints is not None:
+            from shared.g1 import select_joints  # lazily, as the env config does: shared.g1 loads the URDF
+            from stages.train.symmetry import action_mirror
+
+            try:
+                action_mirror(select_joints(self.env.action_joints))
+            except ValueError as e:
+                require(False, "symmetry", str(e).removeprefix("symmetry: "))
         max_steps = round(self.env.terminations.episode_length_s / CONTROL_DT)
         require(self.evaluation.steps <= max_steps, "evaluation.steps",
                 f"must be <= the episode length ({max_steps} steps), got {self.evaluation.steps}")

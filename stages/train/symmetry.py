@@ -88,11 +88,12 @@ def _frame_map(parts: list[tuple[str, int]]) -> tuple[list[int], list[float]]:
 class Mirror:
     """M on the env's observation groups and on actions (index-and-sign maps, built once per layout)."""
 
-    def __init__(self, gait_clock: bool, scan_shape: tuple[int, int], device: torch.device | str = "cpu"):
+    def __init__(self, gait_clock: bool, scan_shape: tuple[int, int], device: torch.device | str = "cpu",
+                 driven: tuple[int, ...] | None = None):
         self.scan_shape = tuple(scan_shape)
         policy = list(pobs.layout(gait_clock))
         maps = {"policy": _frame_map(policy), "critic": _frame_map(policy + [("base_lin_vel", 3)]),
-                "amp": _frame_map(list(amp_state.LAYOUT)), "action": joint_mirror()}
+                "amp": _frame_map(list(amp_state.LAYOUT)), "action": action_mirror(driven)}
         self._maps = {k: (torch.tensor(src, device=device), torch.tensor(sgn, device=device)) for k, (src, sgn) in
                       maps.items()}
         self.frame_dims = {k: len(v[0]) for k, v in self._maps.items()}
@@ -105,7 +106,7 @@ class Mirror:
         return (shaped[..., src.to(x.device)] * sgn.to(x.device, x.dtype)).reshape(x.shape)
 
     def actions(self, a: torch.Tensor) -> torch.Tensor:
-        """[B, 29] mirrored actions (residual joint targets)."""
+        """[B, A] mirrored actions (residual joint targets of the driven joints, all 29 by default)."""
         return self._apply("action", a)
 
     def group(self, name: str, x: torch.Tensor) -> torch.Tensor:
@@ -131,15 +132,29 @@ class Mirror:
                           device=obs.device)
 
 
+def action_mirror(driven: tuple[int, ...] | None = None) -> tuple[list[int], list[float]]:
+    """(source, sign) over the action entries of the ``driven`` joints (JOINT_NAMES indices, sorted; None:
+    all 29): the joint mirror restricted to them. The set must hold each joint's mirror (the 12 legs do)."""
+    src, sgn = joint_mirror()
+    if driven is None:
+        return src, sgn
+    pos = {j: k for k, j in enumerate(driven)}
+    lone = [JOINT_NAMES[j] for j in driven if src[j] not in pos]
+    if lone:
+        raise ValueError(f"symmetry: env.action_joints drives {lone} without their mirrored joints")
+    return [pos[src[j]] for j in driven], [sgn[j] for j in driven]
+
+
 @lru_cache(maxsize=8)
-def _mirror(gait_clock: bool, scan_shape: tuple[int, int]) -> Mirror:
-    return Mirror(gait_clock, scan_shape)
+def _mirror(gait_clock: bool, scan_shape: tuple[int, int], driven: tuple[int, ...] | None) -> Mirror:
+    return Mirror(gait_clock, scan_shape, driven=driven)
 
 
 def mirror_for_env(env) -> Mirror:
-    """The ``Mirror`` of a ``ParkourEnv`` (its gait clock and height-scan grid)."""
+    """The ``Mirror`` of a ``ParkourEnv`` (its gait clock, height-scan grid and driven joints)."""
     cfg = env.cfg
-    return _mirror(bool(cfg.gait.clock), tuple(cfg.observations.height_scan.grid_shape))
+    driven = None if env.driven_ids is None else tuple(env.driven_ids.tolist())
+    return _mirror(bool(cfg.gait.clock), tuple(cfg.observations.height_scan.grid_shape), driven)
 
 
 def augment(env, obs: TensorDict | None = None, actions: torch.Tensor | None = None
