@@ -84,7 +84,7 @@ def build(actor: str, num_envs: int, steps: int, motions, symmetry: bool = False
         "multi_gpu": None,
     }
     # what the mirror function reads of the env: no gait clock, the 17 x 11 height-scan grid
-    env = types.SimpleNamespace(num_envs=num_envs, num_actions=29, cfg=types.SimpleNamespace(
+    env = types.SimpleNamespace(num_envs=num_envs, num_actions=29, driven_ids=None, cfg=types.SimpleNamespace(
         gait=types.SimpleNamespace(clock=False),
         observations=types.SimpleNamespace(height_scan=types.SimpleNamespace(grid_shape=(17, 11)))))
     if symmetry:

@@ -583,7 +583,7 @@ def test_without_future_prediction_d_sees_the_real_states_only(motion_file):
 
 
 # ------------------------------------------------------------------ left-right symmetry (stages/train/symmetry.py)
-SYM_ENV = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=29, cfg=types.SimpleNamespace(
+SYM_ENV = types.SimpleNamespace(num_envs=NUM_ENVS, num_actions=29, driven_ids=None, cfg=types.SimpleNamespace(
     gait=types.SimpleNamespace(clock=False),
     observations=types.SimpleNamespace(height_scan=types.SimpleNamespace(grid_shape=(3, 11)))))
 """A VecEnv as the mirror function reads it: no gait clock, a 3 x 11 height-scan grid (make_obs)."""
