@@ -78,10 +78,11 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
         setting = parse_setting(setting_name)
         run = make_eval_env(env_cfg, cfg.protocol, setting.overrides, cfg.nthread)
         if policy is None:
-            actor = (None if file.suffix == ".onnx" else
-                     load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions))
-            # loaded on the CPU; the paper profile's env lives on the GPU
-            policy = OnnxPolicy(file) if actor is None else TorchPolicy(actor.to(run.env.device))
+            if file.suffix == ".onnx":
+                policy = OnnxPolicy(file)
+            else:  # loaded on the CPU; the paper profile's env lives on the GPU
+                actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions)
+                policy = TorchPolicy(actor.to(run.env.device))
         print(f"distill_eval: {name} ({file.name}), noise {setting.name}: {len(run.cells)} cells x "
               f"{cfg.protocol.episodes} episodes on {run.env.num_envs} envs", flush=True)
         recs = rollout(run.env, policy, run.cells, cfg.protocol.episodes, cfg.protocol.seed)
