@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import types
+import unittest.mock
 
 import numpy as np
 import pyarrow as pa
@@ -644,12 +645,41 @@ def test_mirror_loss_makes_the_actor_equivariant(motion_file):
     assert trained[-1] < 0.5 * logged[-1], (trained, logged)
 
 
+def test_the_mirror_joins_the_update_at_its_start_iteration_and_a_resume_keeps_the_count(motion_file):
+    """symmetry.start_iteration 2: updates 0-1 are plain PPO (the normaliser sees the rollout once, no
+    symmetry loss), from update 2 on the mirrored samples join; a runner resuming at iteration 3 sets the count."""
+    from stages.train.runner import TrainRunner
+
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), SYM_ENV, runner_cfg(
+        "shared.models.baselines:MLPActor", motion_file,
+        symmetry_cfg=symmetry_cfg(True, 0.0) | {"start_iteration": 2}), "cpu")
+    assert alg.symmetry_start == 2 and "start_iteration" not in vars(alg.symmetry)
+    counts, logged = [], []
+    for k in range(3):
+        rollout(alg, seed=k)
+        logged.append("symmetry" in alg.update())
+        counts.append(int(alg.critic.obs_normalizer.count))
+    per = STEPS * NUM_ENVS
+    assert counts == [per, 2 * per, 4 * per] and logged == [False, False, True]
+
+    runner = types.SimpleNamespace(alg=types.SimpleNamespace(load=lambda *a: True, num_updates=0),
+                                   current_learning_iteration=0, device="cpu")
+    with unittest.mock.patch("stages.train.runner.load_checkpoint", return_value={"iter": 2}):
+        TrainRunner.load(runner, "model_2.pt")
+    assert runner.current_learning_iteration == 3 and runner.alg.num_updates == 3
+
+
 def test_symmetry_is_off_by_default_and_in_the_train_config():
     from stages.train.config import TrainConfig
 
     assert TrainConfig().rsl_rl_cfg("m.parquet", "cpu")["algorithm"]["symmetry_cfg"] is None
     cfg = build(TrainConfig, {"symmetry": {"augmentation": True}}, "train")
     sym = cfg.rsl_rl_cfg("m.parquet", "cpu")["algorithm"]["symmetry_cfg"]
-    assert sym == symmetry_cfg(True, 0.0)
+    assert sym == symmetry_cfg(True, 0.0) | {"start_iteration": 0}
+    with pytest.raises(ConfigError, match="start_iteration: 50 is set, but neither augmentation"):
+        build(TrainConfig, {"symmetry": {"start_iteration": 50}}, "train")
+    with pytest.raises(ConfigError, match="start_iteration: must be >= 0"):
+        build(TrainConfig, {"symmetry": {"augmentation": True, "start_iteration": -1}}, "train")
     with pytest.raises(ConfigError, match="mirror_loss_coef"):
         build(TrainConfig, {"symmetry": {"mirror_loss_coef": -1.0}}, "train")

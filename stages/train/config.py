@@ -59,9 +59,15 @@ class SymmetryConfig:
     """Append the mirrored samples to every PPO mini-batch (surrogate and value loss)."""
     mirror_loss_coef: float = 0.0
     """Weight of the mirror loss |pi(M o) - M pi(o)|^2 on the mean action (0: logged only when on)."""
+    start_iteration: int = 0
+    """Training iteration from which the mirror takes part (before it, plain PPO). A teacher learns balance
+    faster without it and loses its one-sided drift within ~100 mirrored iterations (train README)."""
 
     def __post_init__(self) -> None:
         require(self.mirror_loss_coef >= 0, "mirror_loss_coef", f"must be >= 0, got {self.mirror_loss_coef}")
+        require(self.start_iteration >= 0, "start_iteration", f"must be >= 0, got {self.start_iteration}")
+        require(self.start_iteration == 0 or self.enabled, "start_iteration",
+                f"{self.start_iteration} is set, but neither augmentation nor mirror_loss_coef turns the mirror on")
 
     @property
     def enabled(self) -> bool:
@@ -73,7 +79,8 @@ class SymmetryConfig:
         if not self.enabled:
             return None
         return {"use_data_augmentation": self.augmentation, "use_mirror_loss": self.mirror_loss_coef > 0,
-                "mirror_loss_coeff": self.mirror_loss_coef, "data_augmentation_func": "stages.train.symmetry:augment"}
+                "mirror_loss_coeff": self.mirror_loss_coef, "data_augmentation_func": "stages.train.symmetry:augment",
+                "start_iteration": self.start_iteration}
 
 
 @dataclass

@@ -33,4 +33,5 @@ class TrainRunner(OnPolicyRunner):
         if self.alg.load(loaded, load_cfg, strict):
             # Continue after the saved iteration rather than repeating it.
             self.current_learning_iteration = int(loaded["iter"]) + 1
+            self.alg.num_updates = self.current_learning_iteration  # iteration-gated terms (symmetry.start_iteration)
         return loaded.get("infos") or {}

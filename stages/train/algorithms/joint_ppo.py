@@ -35,7 +35,8 @@ for distillation needs no style); D is still built, so checkpoints keep one layo
 Symmetry (``symmetry_cfg``, rsl-rl's ``Symmetry`` with ``stages.train.symmetry:augment``): every
 mini-batch gains its left-right mirror for the surrogate and the value loss, and/or the mirror loss
 |pi(M o) - M pi(o)|^2 on the mean action; L_pred, the generator term and D use the rollout's own
-samples only. With augmentation the observation normalisers also see the mirrored rollout.
+samples only. With augmentation the observation normalisers also see the mirrored rollout. The mirror
+joins from update ``symmetry_start`` on (``num_updates`` counts training iterations, resumes included).
 
 Multi-GPU (torchrun, rsl-rl's ``multi_gpu_cfg``): actor, critic and discriminator gradients are
 all-reduced in rsl-rl's buckets every mini-batch (the prediction head is part of the actor);
@@ -96,9 +97,15 @@ class JointPPO(PPO):
         prediction_cfg: dict | PredictionConfig | None = None,
         amp_cfg: dict | AmpConfig | None = None,
         reference_motions: ReferenceMotions | None = None,
+        symmetry_start: int = 0,
         **ppo_kwargs,
     ) -> None:
-        """rsl-rl PPO kwargs plus ``prediction_cfg`` / ``amp_cfg`` (validated) and optional in-memory motions."""
+        """rsl-rl PPO kwargs plus ``prediction_cfg`` / ``amp_cfg`` (validated), optional in-memory motions and
+        the first update with the mirror (``symmetry_start``)."""
+        if symmetry_start < 0:
+            raise ValueError(f"JointPPO: symmetry_start must be >= 0, got {symmetry_start}")
+        self.symmetry_start = int(symmetry_start)
+        """The update (training iteration) from which ``symmetry_cfg`` takes part; before it, plain PPO."""
         if ppo_kwargs.get("rnd_cfg"):
             raise ValueError("JointPPO: rnd_cfg is not supported")
         if getattr(actor, "is_recurrent", False) or getattr(critic, "is_recurrent", False):
@@ -148,7 +155,7 @@ class JointPPO(PPO):
         self.grad_norms: dict[str, float] = {}
         """Last measured actor-gradient norms of the surrogate and of c2 L_pred (``grad_norm_every``)."""
         self.num_updates = 0
-        """Calls of ``update`` so far."""
+        """Calls of ``update`` so far (the runner sets it to the iteration a resume continues from)."""
         self.last_losses: dict[str, float] = {}
         """Loss dict of the last ``update`` (for a stage's metrics table; rsl-rl's logger gets it too)."""
 
@@ -215,17 +222,18 @@ class JointPPO(PPO):
         pc, ac = self.prediction_cfg, self.amp_cfg
         generator = st.mini_batch_generator(self.num_mini_batches, self.num_learning_epochs)
         num_updates = 0
+        mirror = self.symmetry if self.num_updates >= self.symmetry_start else None
 
         for batch in generator:
             batch_size = batch.observations.batch_size[0]  # B: the rollout's own samples
             if self.normalize_advantage_per_mini_batch:
                 with torch.no_grad():
                     batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
-            if self.symmetry:
+            if mirror:
                 # rsl-rl's mirror augmentation: observations/actions [2B], the rest repeated. The surrogate and
                 # the value loss see both halves; the prediction loss, D and the KL see the rollout's B only
                 # (predictions of mirrored states have no mirrored targets stored).
-                self.symmetry.augment_batch(batch, batch_size)
+                mirror.augment_batch(batch, batch_size)
 
             with torch.amp.autocast(  # type: ignore[attr-defined]
                 device_type=torch.device(self.device).type, enabled=self.use_mixed_precision, dtype=torch.bfloat16
@@ -254,15 +262,15 @@ class JointPPO(PPO):
                     value_loss = (batch.returns - values).pow(2).mean()
                 loss = surrogate_loss + self.value_loss_coef * value_loss - self.entropy_coef * entropy.mean()
                 symmetry_loss = None
-                if self.symmetry and self.symmetry.use_mirror_loss:  # |pi(M o) - M pi(o)|^2 of the mean action
-                    symmetry_loss = self.symmetry.compute_loss(self.actor, batch, batch_size)
-                    loss = loss + self.symmetry.mirror_loss_coeff * symmetry_loss
-                elif self.symmetry and num_updates == 0:
+                if mirror and mirror.use_mirror_loss:  # |pi(M o) - M pi(o)|^2 of the mean action
+                    symmetry_loss = mirror.compute_loss(self.actor, batch, batch_size)
+                    loss = loss + mirror.mirror_loss_coeff * symmetry_loss
+                elif mirror and num_updates == 0:
                     # Logged only: once per update and without a graph. rsl-rl's compute_loss runs a full [2B]
                     # actor pass with autograd every mini-batch, which more than doubled a small actor's forward
                     # time (benchmarks/train_iteration.py with symmetry.augmentation).
                     with torch.no_grad():
-                        logged_symmetry = self.symmetry.compute_loss(self.actor, batch, batch_size).item()
+                        logged_symmetry = mirror.compute_loss(self.actor, batch, batch_size).item()
 
             # Prediction loss and AMP in float32 (the gradient penalty needs a double backward).
             history = batch.observations[st.amp_group][:batch_size].reshape(batch_size, st.history_frames, st.state_dim)
@@ -335,8 +343,8 @@ class JointPPO(PPO):
                 sums["symmetry"] += symmetry_loss.item()
 
         obs = st.observations.flatten(0, 1)
-        if self.symmetry and self.symmetry.use_data_augmentation:
-            obs, _ = self.symmetry.data_augmentation_func(env=self.symmetry.env, obs=obs, actions=None)
+        if mirror and mirror.use_data_augmentation:
+            obs, _ = mirror.data_augmentation_func(env=mirror.env, obs=obs, actions=None)
         self.actor.update_normalization(obs)
         self.critic.update_normalization(obs)
         st.clear()
@@ -440,6 +448,10 @@ class JointPPO(PPO):
             raise ValueError("algorithm.rnd_cfg: not supported by JointPPO")
         alg_cfg.pop("rnd_cfg", None)
         alg_cfg = resolve_symmetry_config(alg_cfg, env)  # hands the env to the mirror function
+        if alg_cfg.get("symmetry_cfg"):  # our key, not rsl-rl's Symmetry's: JointPPO gates the mirror by it
+            sym = dict(alg_cfg["symmetry_cfg"])
+            alg_cfg["symmetry_start"] = int(sym.pop("start_iteration", 0))
+            alg_cfg["symmetry_cfg"] = sym
 
         if alg_cfg.pop("share_cnn_encoders", None):
             raise ValueError("algorithm.share_cnn_encoders: not supported (the actors own their depth encoder)")
