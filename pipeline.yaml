@@ -290,11 +290,15 @@ profiles:
     # evaluations still judge falls at 1.0 rad / 0.5 m): each +19% protocol episode length at iteration
     # 200 from scratch, one seed each; together, flat / rough / slope survival (mean action) at 599 is
     # 100 / 94 / 75% against 50 / 19 / 6% before
-    # (distill_eval README, "Fewer driven joints"). Timed: 1,939 s with both evaluations (~3.1 s per
-    # iteration); the whole `--to distill_eval` 56.8 min.
+    # (distill_eval README, "Fewer driven joints"). The mirror joins for the last 150 iterations (2.6 s plain,
+    # 3.5 s mirrored per iteration): from the start it halved the balance learned by 550 (protocol survival
+    # 47% against 78-87%); after the balance it costs none, and at 649 survival is 100 / 100 / 100% (87% of
+    # all 152), though the right drift (-0.22 rad/s) stays (distill_eval README, "The mirror after the
+    # balance"). Timed: 1,885 s with both evaluations; the whole `--to distill_eval` 48.7 min.
     train@teacher:
-      iterations: 600
-      save_interval: 100
+      iterations: 650
+      save_interval: 50
+      symmetry: {augmentation: true, start_iteration: 500}
       env:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
@@ -305,14 +309,15 @@ profiles:
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
-    # distill, benchmarks/distill_iteration.py: 4.33 s shared (collection 2.6, update 1.7) -> ~2.4 s quiet
-    # for 256 envs x 24 steps; 300 iterations ~12 min. p anneals from 1 to 0 over the first 40%.
+    # distill: 256 envs x 24 steps, ~3.5 s per iteration on 2 cores; p anneals from 1 to 0 over the first 40%.
+    # 200 iterations: with 300 the action gap fell to 0.012-0.019 by 160-190 and little after (0.010-0.013
+    # at 240-300), and the 100 saved (~350 s) pay for the teacher's mirror and its 50 more iterations.
     distill:
-      iterations: 300
+      iterations: 200
       num_envs: 256
       num_steps_per_env: 24
-      save_interval: 75
-      teacher_prob: {anneal_iterations: 120}
+      save_interval: 50
+      teacher_prob: {anneal_iterations: 80}
     # teacher, student and parkourformer (if built), 5 noise settings each: ~40 s per policy and setting (the
     # evaluate stage's measured cpu protocol), 3 x 5 x 40 s ~10 min (2 x 5 x 40 s ~7 min without it)
     distill_eval:
