@@ -60,8 +60,8 @@ class SymmetryConfig:
     mirror_loss_coef: float = 0.0
     """Weight of the mirror loss |pi(M o) - M pi(o)|^2 on the mean action (0: logged only when on)."""
     start_iteration: int = 0
-    """Training iteration from which the mirror takes part (before it, plain PPO). A teacher learns balance
-    faster without it and loses its one-sided drift within ~100 mirrored iterations (train README)."""
+    """Training iteration from which the mirror takes part (before it, plain PPO): from the start it halved
+    the cpu teacher's balance in the budget, after it none (distill_eval README, "The mirror after the balance")."""
 
     def __post_init__(self) -> None:
         require(self.mirror_loss_coef >= 0, "mirror_loss_coef", f"must be >= 0, got {self.mirror_loss_coef}")
@@ -266,7 +266,7 @@ class TrainConfig:
                 "labels all 29 joints' actions; env.action_joints drives only some: set env.action_joints: null")
         if self.symmetry.enabled and self.env.action_joints is not None:
             from shared.g1 import select_joints  # lazily, as the env config does: shared.g1 loads the URDF
-            from stages.train.symmetry import action_mirror
+            from stages.train.joint_mirror import action_mirror  # torch-free, as configs must be
 
             try:
                 action_mirror(select_joints(self.env.action_joints))
