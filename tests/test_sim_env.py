@@ -228,7 +228,7 @@ def _state(n: int = 3, **over) -> MdpState:
                 foot_first_contact=torch.zeros(n, 2, dtype=torch.bool), foot_air_time=z(2), foot_mode_time=z(2),
                 heading_rate=z(), foot_vel_xy=z(2, 2), foot_height=torch.full((n, 2), 0.04), gait_phase=torch.full((n,), 0.3), contact_force=z(31),
                 terrain_height=z(), standing=torch.zeros(n, dtype=torch.bool),
-                moving=torch.ones(n, dtype=torch.bool))
+                moving=torch.ones(n, dtype=torch.bool), goal_heading_error=z(), goal_velocity=z(), goal_speed=z())
     return MdpState(**(base | over))
 
 
@@ -254,6 +254,8 @@ def test_sign_of_every_reward_term() -> None:
         "velocity_progress": (_state(command=rows(0.5, 0, 0), base_lin_vel=rows(0.3, 0, 0)), extra),
         "track_ang_vel": (_state(), extra),
         "track_heading_rate": (_state(), extra),
+        "goal_heading": (_state(goal_heading_error=torch.full((n,), 0.3), goal_speed=torch.full((n,), 0.6)), extra),
+        "goal_velocity": (_state(goal_velocity=torch.full((n,), 0.3), goal_speed=torch.full((n,), 0.6)), extra),
         "alive": (_state(), extra),
         "termination": (_state(), fell),
         "feet_air_time": (_state(foot_contact=single, foot_mode_time=torch.full((n, 2), 0.3)), extra),
@@ -277,8 +279,10 @@ def test_sign_of_every_reward_term() -> None:
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
     cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0, gait_contact=1.0, gait_clearance=1.0,
-                       feet_swing_height=-1.0, track_heading_rate=1.0)  # off by default; signs still tested
-    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "alive", "feet_air_time", "feet_clearance",
+                       feet_swing_height=-1.0, track_heading_rate=1.0, goal_heading=1.0,
+                       goal_velocity=1.0)  # off by default; signs still tested
+    positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "goal_heading",
+                "goal_velocity", "alive", "feet_air_time", "feet_clearance",
                 "gait_contact", "gait_clearance"}
     assert set(on) == set(rewards.TERMS) == set(cfg.weights())
     for name, (s, x) in on.items():
@@ -896,3 +900,42 @@ def test_heading_rate_is_the_net_turn_over_the_window_and_restarts_at_reset(tmp_
              "undesired_bodies": torch.tensor([5, 6]), "contact_threshold": 1.0, "stance_fraction": 0.55}
     _, parts = rewards.compute(s, RewardConfig(track_heading_rate=1.0), extra, 0.02)
     assert torch.allclose(parts["track_heading_rate"], torch.tensor(0.02)) and (parts["track_ang_vel"] < 0.002).all()
+
+
+def test_goal_terms_read_the_bearing_and_closing_speed_of_the_goal_the_policy_steered_to(tmp_path, monkeypatch) -> None:
+    """Goal episodes get the goal's bearing from the base heading and the world-frame speed toward it (from
+    qvel, not the base-frame velocity the env rotates); velocity episodes get zeros and no goal reward."""
+    monkeypatch.chdir(tmp_path)
+    env = make_env(4, depth={"enabled": False}, rewards={"goal_heading": 1.0, "goal_velocity": 1.0},
+                   terrain={"spawn_yaw_noise": 0.6})
+    env.velocity_mode[:] = torch.tensor([False, False, True, False])
+    gen = torch.Generator().manual_seed(3)
+    checked = 0
+    for _ in range(12):
+        goal = env.tiles.goals[env.tile, env.goal_index, :2].clone()
+        limit, vel_mode = env.speed_limit.clone(), env.velocity_mode.clone()
+        _, _, dones, _ = env.step(0.3 * torch.randn(4, 29, generator=gen))
+        s = env.last_state
+        qpos, qvel = env.backend.state("qpos").float(), env.backend.state("qvel").float()
+        for i in range(4):
+            if dones[i]:
+                continue
+            if vel_mode[i]:
+                assert s.goal_speed[i] == 0 and s.goal_heading_error[i] == 0 and s.goal_velocity[i] == 0
+                continue
+            d = goal[i] - qpos[i, :2]
+            bearing = math.remainder(math.atan2(float(d[1]), float(d[0])) - float(yaw_of(qpos[i:i + 1, 3:7])), 2 * math.pi)
+            assert float(s.goal_heading_error[i]) == pytest.approx(bearing, abs=1e-4)
+            assert float(s.goal_velocity[i]) == pytest.approx(float(qvel[i, :2] @ d / d.norm()), abs=1e-4)
+            assert float(s.goal_speed[i]) == pytest.approx(float(limit[i]))
+            checked += 1
+    assert checked >= 24 and s.goal_heading_error.abs().max() > 0.05  # the spawn yaw noise turns the bases away
+    # the terms: exp(-|bearing|) and the capped closing-speed ratio in goal episodes, nothing in velocity ones
+    extra = {"terminated": torch.zeros(4, dtype=torch.bool)}
+    _, parts = rewards.compute(s, RewardConfig(**{k: 0.0 for k in RewardConfig().weights()} | {
+        "goal_heading": 1.0, "goal_velocity": 1.0}), extra, 1.0)
+    steer = s.goal_speed > 0
+    assert torch.allclose(parts["goal_heading"], torch.exp(-s.goal_heading_error.abs()) * steer)
+    ratio = torch.minimum(s.goal_velocity, s.goal_speed) / s.goal_speed.clamp_min(1e-6)
+    assert torch.allclose(parts["goal_velocity"], torch.where(steer, ratio, torch.zeros(4)))
+    assert parts["goal_heading"][2] == 0 and parts["goal_velocity"][2] == 0

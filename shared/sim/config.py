@@ -163,6 +163,15 @@ class RewardConfig:
     ``heading_window_s``. A walking pelvis sways in yaw at +-0.6-0.8 rad/s within each step, which swamps
     ``track_ang_vel``'s instantaneous kernel; over one gait period the sway averages out and the net turn
     is left."""
+    goal_heading: float = 0.0
+    """exp(-|bearing of the current goal|), in goal episodes while a goal is left (Extreme Parkour's
+    tracking_yaw). The goal command's yaw rate is the bearing (x ``yaw_gain``), so this pays for a heading
+    held toward the goal, a per-step state that the gait's yaw sway moves by only ~0.1 rad, where the
+    yaw-rate kernels see +-0.7 rad/s of sway."""
+    goal_velocity: float = 0.0
+    """min(v . goal direction, limit) / limit, v the world xy base velocity, in goal episodes while a goal is
+    left (Extreme Parkour's tracking_goal_vel). A goal command is always base-forward, so track_lin_vel pays
+    for walking in any direction; this pays only for closing on the goal."""
     alive: float = 0.0
     """1 per step while not terminated."""
     termination: float = -200.0
@@ -240,7 +249,7 @@ class RewardConfig:
     def weights(self) -> dict[str, float]:
         """Term name -> weight, for the terms in ``rewards.TERMS``."""
         return {k: getattr(self, k) for k in (
-            "track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "alive", "termination", "feet_air_time", "feet_clearance",
+            "track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "goal_heading", "goal_velocity", "alive", "termination", "feet_air_time", "feet_clearance",
             "gait_contact", "gait_clearance", "feet_swing_height", "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
             "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",

@@ -286,7 +286,10 @@ class ParkourEnv(VecEnv):
             contact_force=torch.nan_to_num(force),
             gait_phase=(self.episode_length_buf.float() * (self.dt / self.cfg.gait.period_s)) % 1.0,
             terrain_height=ground[:, 0], standing=self.standing,
-            moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold)
+            moving=self.command.norm(dim=-1) > self.cfg.commands.stand_threshold,
+            goal_heading_error=torch.zeros(len(q), device=self.device),
+            goal_velocity=torch.zeros(len(q), device=self.device),
+            goal_speed=torch.zeros(len(q), device=self.device))
 
     def _foot_xy(self) -> torch.Tensor:
         return self.backend.derived("xpos")[:, self.foot_ids, :2].float()
@@ -368,6 +371,7 @@ class ParkourEnv(VecEnv):
         self.yaw_steps[torch.arange(n, device=dev), slot] = wrap_to_pi(yaw - self.prev_yaw)
         self.prev_yaw = yaw
         s.heading_rate = self.yaw_steps.sum(-1) / (self.episode_length_buf.clamp(max=self.heading_window) * self.dt)
+        self._goal_state(s, yaw)
 
         # terminations
         tc = cfg.terminations
@@ -466,6 +470,18 @@ class ParkourEnv(VecEnv):
                 self._depth_image = self.depth_camera.render(cam_pos, cam_mat, fresh_mask)
             groups["depth"] = self._depth_image
         return TensorDict(groups, batch_size=[self.num_envs], device=self.device)
+
+    def _goal_state(self, s: MdpState, yaw: torch.Tensor) -> None:
+        """Fill the goal terms' fields of ``s``: the bearing of the goal the policy steered to, the speed along it."""
+        n = self.num_envs
+        to_goal = self.tiles.goals[self.tile, self.goal_index, :2] - s.base_pos[:, :2]  # [N, 2] world
+        unit = to_goal / to_goal.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        world_vel = quat_rotate(s.base_quat, s.base_lin_vel)[:, :2]
+        steering = ~self.velocity_mode & ~self.standing & ~self.goal_reached & s.moving
+        s.goal_heading_error = torch.where(steering, wrap_to_pi(torch.atan2(to_goal[:, 1], to_goal[:, 0]) - yaw),
+                                           torch.zeros(n, device=self.device))
+        s.goal_velocity = torch.where(steering, (world_vel * unit).sum(-1), torch.zeros(n, device=self.device))
+        s.goal_speed = torch.where(steering, self.speed_limit, torch.zeros(n, device=self.device))
 
     def _update_commands(self, base_xy: torch.Tensor, base_yaw: torch.Tensor) -> None:
         cc, dev = self.cfg.commands, self.device

@@ -51,6 +51,18 @@ def track_heading_rate(cmd_wz: torch.Tensor, heading_rate: torch.Tensor, std: fl
     return torch.exp(-((cmd_wz - heading_rate) ** 2) / std**2)
 
 
+def goal_heading(heading_error: torch.Tensor, goal_speed: torch.Tensor) -> torch.Tensor:
+    """exp(-|bearing of the goal|) while steering to a goal (Extreme Parkour's ``tracking_yaw``); else 0."""
+    return torch.exp(-heading_error.abs()) * (goal_speed > 0).float()
+
+
+def goal_velocity(velocity: torch.Tensor, goal_speed: torch.Tensor) -> torch.Tensor:
+    """min(v . goal direction, limit) / limit while steering to a goal (Extreme Parkour's ``tracking_goal_vel``)."""
+    steering = goal_speed > 0
+    ratio = torch.minimum(velocity, goal_speed) / goal_speed.clamp_min(1e-6)
+    return torch.where(steering, ratio, torch.zeros_like(ratio))
+
+
 def alive(terminated: torch.Tensor) -> torch.Tensor:
     """1 for envs that did not terminate this step."""
     return (~terminated).float()
@@ -169,6 +181,8 @@ TERMS: dict[str, RewardTerm] = {
                                                            c.progress_min_speed),
     "track_ang_vel": lambda s, c, x: track_ang_vel(s.command[:, 2], s.base_ang_vel[:, 2], c.tracking_std),
     "track_heading_rate": lambda s, c, x: track_heading_rate(s.command[:, 2], s.heading_rate, c.tracking_std),
+    "goal_heading": lambda s, c, x: goal_heading(s.goal_heading_error, s.goal_speed),
+    "goal_velocity": lambda s, c, x: goal_velocity(s.goal_velocity, s.goal_speed),
     "alive": lambda s, c, x: alive(x["terminated"]),
     "termination": lambda s, c, x: termination(x["terminated"]),
     "feet_air_time": lambda s, c, x: feet_air_time(s.foot_contact, s.foot_mode_time, s.moving, c.air_time_threshold),

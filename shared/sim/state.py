@@ -64,3 +64,10 @@ class MdpState:
     """[N] bool: a standing episode (zero command throughout)."""
     moving: torch.Tensor
     """[N] bool: the command's norm is above the stand threshold."""
+    goal_heading_error: torch.Tensor
+    """[N] bearing of the current goal from the base heading (rad, wrapped; 0 where no goal is steered to)."""
+    goal_velocity: torch.Tensor
+    """[N] base speed (m/s, world xy) along the unit vector to the current goal (0 where no goal is steered to)."""
+    goal_speed: torch.Tensor
+    """[N] forward speed limit (m/s) of a goal episode that is steering to a goal; 0 for velocity, standing
+    and finished episodes (the goal terms' mask)."""
