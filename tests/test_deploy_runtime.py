@@ -544,6 +544,20 @@ def test_a_gait_reference_bundle_adds_the_cycle_to_the_target_as_the_env_does(tm
         make_bundle(bad, gait_reference=offsets[:30])
 
 
+def test_a_policy_with_a_turn_cycle_is_refused_naming_the_field() -> None:
+    """env.gait.turn_clips adds a term to the PD target the runtime does not compute: refused, not dropped."""
+    from deploy_policies import g1_metadata
+
+    from stages.deploy.bundle_writer import PolicyError, gait_clock
+
+    meta = g1_metadata(gait_clock=True, gait_reference=np.zeros((40, 29)))
+    terms = [{"name": n} for n, _ in meta["policy_obs_layout"]]
+    assert "reference" in gait_clock(meta, terms)["gait_clock"]  # the same policy without the turn cycle passes
+    meta["gait"] |= {"turn_cycle": np.zeros((40, 29)).tolist(), "turn_rate": 0.49, "turn_clips": ["l", "r"]}
+    with pytest.raises(PolicyError, match="gait.turn_cycle: .*turn_clips \\['l', 'r'\\].*does not run"):
+        gait_clock(meta, terms)
+
+
 def test_a_policy_that_drives_only_some_joints_is_refused_naming_action_joints(tmp_path: Path) -> None:
     """train's env.action_joints (e.g. the 12 leg joints) gives fewer actions than the runtime maps."""
     import onnx

@@ -939,3 +939,74 @@ def test_goal_terms_read_the_bearing_and_closing_speed_of_the_goal_the_policy_st
     ratio = torch.minimum(s.goal_velocity, s.goal_speed) / s.goal_speed.clamp_min(1e-6)
     assert torch.allclose(parts["goal_velocity"], torch.where(steer, ratio, torch.zeros(4)))
     assert parts["goal_heading"][2] == 0 and parts["goal_velocity"][2] == 0
+
+
+def _turn_motions(path, period: int = 25, rate: float = 0.5) -> np.ndarray:
+    """motions.parquet with a walk clip and two turning ones: the left turn is the walk + d(phase), the right
+    the walk - d, yawing at +rate / -rate; returns d at the frames after the first left touchdown."""
+    import json
+
+    f = np.arange(5 + period * 3 + 10)
+    phase = 2 * np.pi * (f - 5) / period
+    walk = DEFAULT_JOINT_POS + np.linspace(0.05, 0.4, 29) * np.sin(phase[:, None] + np.linspace(0, 2, 29))
+    d = np.zeros((len(f), 29))
+    d[:, [2, 8]] = 0.2 * np.cos(phase)[:, None] * np.array([1.0, -1.0])  # the hip yaws, in opposition
+    left = (((f - 5) % period < period // 2) & (f >= 5)).tolist()
+    n = len(f)
+    cols = {"clip_index": [], "joint_pos": [], "contact_left": [], "base_lin_vel": [], "base_ang_vel": []}
+    for i, (q, w) in enumerate(((walk, 0.0), (walk + d, rate), (walk - d, -rate))):
+        cols["clip_index"] += [i] * n
+        cols["joint_pos"] += q.tolist()
+        cols["contact_left"] += left
+        cols["base_lin_vel"] += [[0.5, 0.0, 0.0]] * n
+        cols["base_ang_vel"] += [[0.0, 0.0, w]] * n
+    meta = [{"clip_index": i, "clip": c, "kind": "walk"} for i, c in enumerate(("walk_test", "turn_l", "turn_r"))]
+    pq.write_table(pa.table(cols).replace_schema_metadata({b"clips": json.dumps(meta).encode()}), path)
+    return d[5:]
+
+
+def test_turn_cycle_is_half_the_turning_clips_difference_and_steers_the_pd_target(tmp_path) -> None:
+    """turn cycle = (left clip's cycle - right's) / 2 at the clips' yaw rate; the PD target adds it x the yaw
+    command / that rate (clipped), and a turn in place steps the walking cycle too."""
+    from shared.sim import gait
+
+    path = tmp_path / "motions.parquet"
+    d = _turn_motions(path)
+    turn = gait.turn_cycle(path, "turn_l", "turn_r", 25)
+    assert turn.rate == pytest.approx(0.5) and turn.offsets.shape == (25, 29)
+    np.testing.assert_allclose(turn.offsets, d[:25], atol=1e-5)
+    with pytest.raises(ValueError, match="turn_clips: 'turn_r' turns at -0.500 rad/s.*the first must turn left"):
+        gait.turn_cycle(path, "turn_r", "turn_l", 25)
+    with pytest.raises(ValueError, match="env.gait.turn_clips: no clip 'spin'"):
+        gait.turn_cycle(path, "spin", "turn_r", 25)
+    cmd = torch.tensor([[0.0, 0.0, 1.0], [0.5, 0.0, -0.25], [0.25, 0.0, 0.0], [0.0, 0.0, 0.05]])
+    assert torch.allclose(gait.turn_amplitude(cmd, 0.5, 0.1), torch.tensor([1.0, -0.5, 0.0, 0.0]))
+    # a turn in place steps at its turn amplitude; without a turn cycle it does not step at all
+    assert torch.allclose(gait.amplitude(cmd, 0.5, 0.1, 0.5), torch.tensor([1.0, 1.0, 0.5, 0.0]))
+    assert torch.allclose(gait.amplitude(cmd, 0.5, 0.1), torch.tensor([0.0, 1.0, 0.5, 0.0]))
+
+    cfg = {"clock": True, "period_s": 0.5, "reference_clip": "walk_test", "motions": str(path),
+           "turn_clips": ["turn_l", "turn_r"]}
+    env = make_env(2, depth={"enabled": False}, gait=cfg, commands={"velocity_fraction": 1.0})
+    walk = gait.reference_cycle(path, "walk_test", 25)
+    env.velocity_command[:] = torch.tensor([[0.0, 0.0, 0.4], [0.3, 0.0, -1.0]])
+    env.command[:] = env.velocity_command
+    for k in range(1, 6):
+        c = env.command.clone()
+        env.step(torch.zeros(2, 29))
+        want = (env.default_joint_pos + gait.amplitude(c, walk.speed, 0.1, 0.5)[:, None] * torch.as_tensor(walk.offsets[k])
+                + gait.turn_amplitude(c, 0.5, 0.1)[:, None] * torch.as_tensor(turn.offsets[k]))
+        assert torch.allclose(env.targets, want, atol=1e-5), k
+    assert torch.allclose(gait.turn_amplitude(c, 0.5, 0.1), torch.tensor([0.8, -1.0]))
+    # the resolved turn cycle (train_cfg.json) rebuilds the same env without motions.parquet
+    resolved = {"clock": True, "period_s": 0.5, "reference_clip": "walk_test", "turn_clips": ["turn_l", "turn_r"],
+                "cycle_offsets": env.gait_cycle.tolist(), "cycle_speed": env.gait_speed,
+                "turn_offsets": env.turn_cycle.tolist(), "turn_rate": env.turn_rate}
+    again = make_env(2, depth={"enabled": False}, gait=resolved)
+    assert torch.equal(again.turn_cycle, env.turn_cycle) and again.turn_rate == env.turn_rate
+    with pytest.raises(ConfigError, match="turn_offsets: expected \\[25, 29\\]"):
+        build(EnvConfig, {"gait": resolved | {"turn_offsets": resolved["turn_offsets"][:3]}})
+    with pytest.raises(ConfigError, match="turn_clips: expected \\[left clip, right clip\\]"):
+        build(EnvConfig, {"gait": {"turn_clips": ["turn_l"]}})
+    with pytest.raises(ValueError, match="env.gait.turn_clips.*set env.gait.reference_clip"):
+        make_env(2, depth={"enabled": False}, gait={"clock": True, "turn_clips": ["turn_l", "turn_r"]})

@@ -536,6 +536,15 @@ class GaitConfig:
     motions.parquet. Takes precedence over ``motions``."""
     cycle_speed: float | None = None
     """The resolved cycle's forward speed (m/s), with ``cycle_offsets``."""
+    turn_clips: list[str] | None = None
+    """Two motions.parquet clips, [turning left, turning right] (e.g. ``walk_turn_left_0.5``,
+    ``walk_turn_right_0.5``): half their cycles' difference is added to the target x yaw command / their
+    rate, clipped to +-1 (shared/sim/gait.py, ``turn_cycle``), and a turn steps at the larger of the speed
+    and the turn amplitude. A turning prior as the walking cycle is a stepping one; needs ``reference_clip``."""
+    turn_offsets: list[list[float]] | None = None
+    """The resolved turn cycle [K, 29], recorded in train_cfg.json as ``cycle_offsets`` is."""
+    turn_rate: float | None = None
+    """The resolved turn cycle's yaw rate (rad/s), with ``turn_offsets``."""
 
     def __post_init__(self) -> None:
         require(self.period_s > 0, "period_s", f"must be > 0, got {self.period_s}")
@@ -550,6 +559,16 @@ class GaitConfig:
             require(len(self.cycle_offsets) == k and all(len(r) == 29 for r in self.cycle_offsets), "cycle_offsets",
                     f"expected [{k}, 29] (period_s / 0.02 phase bins x joints)")
             require(self.cycle_speed > 0, "cycle_speed", f"must be > 0, got {self.cycle_speed}")
+        if self.turn_clips is not None:
+            require(len(self.turn_clips) == 2, "turn_clips", f"expected [left clip, right clip], got {self.turn_clips}")
+        require((self.turn_offsets is None) == (self.turn_rate is None), "turn_rate",
+                "turn_offsets and turn_rate come together")
+        if self.turn_offsets is not None:
+            require(self.turn_clips is not None, "turn_offsets", "a resolved turn cycle needs its turn_clips")
+            k = int(round(steps))
+            require(len(self.turn_offsets) == k and all(len(r) == 29 for r in self.turn_offsets), "turn_offsets",
+                    f"expected [{k}, 29] (period_s / 0.02 phase bins x joints)")
+            require(self.turn_rate > 0, "turn_rate", f"must be > 0, got {self.turn_rate}")
         require(0 < self.stance_fraction < 1, "stance_fraction", f"must be in (0, 1), got {self.stance_fraction}")
 
 

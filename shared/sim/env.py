@@ -227,6 +227,21 @@ class ParkourEnv(VecEnv):
             self.gait_cycle = torch.as_tensor(ref.offsets, device=dev)
             self.gait_speed = ref.speed
             """The reference clip's forward speed (m/s): amplitude 1 at this command."""
+        self.turn_cycle, self.turn_rate = None, None
+        """Offsets [K, 29] of the turn cycle at turn amplitude 1 and its yaw rate (``env.gait.turn_clips``), or None."""
+        if gc.turn_clips is not None and self.gait_cycle is None:  # checked here: a -s layer may set it alone
+            raise ValueError(f"env.gait.turn_clips: {gc.turn_clips} is added to the reference cycle; set "
+                             "env.gait.reference_clip too")
+        if gc.turn_offsets is not None:
+            self.turn_cycle = torch.tensor(gc.turn_offsets, dtype=torch.float32, device=dev)
+            self.turn_rate = float(gc.turn_rate)
+        elif gc.turn_clips is not None:
+            if gc.motions is None:
+                raise ValueError(f"env.gait.motions: a turn cycle (turn_clips {gc.turn_clips}) needs a motions.parquet "
+                                 "path or turn_offsets")
+            turn = gait.turn_cycle(gc.motions, *gc.turn_clips, int(round(gc.period_s / self.dt)))
+            self.turn_cycle = torch.as_tensor(turn.offsets, device=dev)
+            self.turn_rate = turn.rate
         self.gait_clock = cfg.gait.clock
         """Whether o_t carries the gait phase (98 features instead of the paper's 96)."""
         self.policy_history = observations.History(n, pobs.HISTORY, pobs.obs_dim(self.gait_clock), dev)
@@ -335,8 +350,11 @@ class ParkourEnv(VecEnv):
         target = self.default_joint_pos - self.joint_offsets + a * self.action_scale
         if self.gait_cycle is not None:  # the action is a residual around the reference cycle's next frame
             k = (self.episode_length_buf + 1) % len(self.gait_cycle)
-            amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold)
+            amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold, self.turn_rate)
             target = target + amp[:, None] * self.gait_cycle[k]
+            if self.turn_cycle is not None:
+                turn = gait.turn_amplitude(self.command, self.turn_rate, cfg.commands.stand_threshold)
+                target = target + turn[:, None] * self.turn_cycle[k]
         if self.support is not None:
             body, wrench = self.support(self)
             self.backend.state("xfrc_applied")[:, body] = wrench.to(self.backend.state("xfrc_applied").dtype)

@@ -122,6 +122,10 @@ def gait_clock(meta: dict, terms: list[dict]) -> dict:
         return {}
     out = {"period_s": float(gait["period_s"]), "stance_fraction": float(gait["stance_fraction"]),
            "phase": "control steps since the policy started x dt / period, mod 1"}
+    if "turn_cycle" in gait:  # refused, not dropped: the robot would follow another target than the env did
+        raise PolicyError(f"metadata gait.turn_cycle: the policy's PD target adds a turn cycle (env.gait.turn_clips "
+                          f"{gait.get('turn_clips')}), which the robot runtime does not run; deploy a policy trained "
+                          "without it")
     if "reference_cycle" in gait:  # the action is a residual around this cycle (shared/sim/gait.py)
         cycle = np.asarray(gait["reference_cycle"], dtype=float)
         steps = float(gait["period_s"]) / float(meta["control_dt"])

@@ -116,6 +116,8 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
         stage_cfg = to_dict(cfg)
         if env.gait_cycle is not None:  # consumers rebuild the same env without motions.parquet
             stage_cfg["env"]["gait"] |= {"cycle_offsets": env.gait_cycle.cpu().tolist(), "cycle_speed": env.gait_speed}
+        if env.turn_cycle is not None:
+            stage_cfg["env"]["gait"] |= {"turn_offsets": env.turn_cycle.cpu().tolist(), "turn_rate": env.turn_rate}
         ctx.out("train_cfg.json").write_text(json.dumps({"stage": stage_cfg, "rsl_rl": train_cfg}, indent=1))
     runner = TrainRunner(env, train_cfg, log_dir=str(ckpt_dir) if rank == 0 else None, device=device)
     if cfg.resume_from is not None:
