@@ -39,7 +39,7 @@ def deploy_metadata(actor: str, depth: DepthConfig, env: ParkourEnv) -> dict:
         | ({"reference_cycle": env.gait_cycle.cpu().tolist(), "reference_speed": env.gait_speed,
             "reference_clip": env.cfg.gait.reference_clip} if env.gait_cycle is not None else {})
         | ({"turn_cycle": env.turn_cycle.cpu().tolist(), "turn_rate": env.turn_rate,
-            "turn_clips": list(env.cfg.gait.turn_clips)} if getattr(env, "turn_cycle", None) is not None else {}),
+            "turn_clips": list(env.cfg.gait.turn_clips)} if env.turn_cycle is not None else {}),
         "history_frames": policy_obs.HISTORY, "actor": actor,
         "depth": {"enabled": depth.enabled, "shape": [1, 18, 32], "near": depth.near, "far": depth.far},
     }
