@@ -551,24 +551,20 @@ class GaitConfig:
         steps = self.period_s / 0.02
         require(self.reference_clip is None or abs(steps - round(steps)) < 1e-6, "period_s",
                 f"a reference cycle needs a whole number of 0.02 s control steps, got {self.period_s}")
-        require((self.cycle_offsets is None) == (self.cycle_speed is None), "cycle_speed",
-                "cycle_offsets and cycle_speed come together")
-        if self.cycle_offsets is not None:
-            require(self.reference_clip is not None, "cycle_offsets", "a resolved cycle needs its reference_clip")
-            k = int(round(steps))
-            require(len(self.cycle_offsets) == k and all(len(r) == 29 for r in self.cycle_offsets), "cycle_offsets",
-                    f"expected [{k}, 29] (period_s / 0.02 phase bins x joints)")
-            require(self.cycle_speed > 0, "cycle_speed", f"must be > 0, got {self.cycle_speed}")
         if self.turn_clips is not None:
             require(len(self.turn_clips) == 2, "turn_clips", f"expected [left clip, right clip], got {self.turn_clips}")
-        require((self.turn_offsets is None) == (self.turn_rate is None), "turn_rate",
-                "turn_offsets and turn_rate come together")
-        if self.turn_offsets is not None:
-            require(self.turn_clips is not None, "turn_offsets", "a resolved turn cycle needs its turn_clips")
+        # the resolved cycles train_cfg.json records: the walking cycle and the turn cycle, checked alike
+        for rows_key, value_key, source in (("cycle_offsets", "cycle_speed", "reference_clip"),
+                                            ("turn_offsets", "turn_rate", "turn_clips")):
+            rows, value = getattr(self, rows_key), getattr(self, value_key)
+            require((rows is None) == (value is None), value_key, f"{rows_key} and {value_key} come together")
+            if rows is None:
+                continue
+            require(getattr(self, source) is not None, rows_key, f"a resolved cycle needs its {source}")
             k = int(round(steps))
-            require(len(self.turn_offsets) == k and all(len(r) == 29 for r in self.turn_offsets), "turn_offsets",
+            require(len(rows) == k and all(len(r) == 29 for r in rows), rows_key,
                     f"expected [{k}, 29] (period_s / 0.02 phase bins x joints)")
-            require(self.turn_rate > 0, "turn_rate", f"must be > 0, got {self.turn_rate}")
+            require(value > 0, value_key, f"must be > 0, got {value}")
         require(0 < self.stance_fraction < 1, "stance_fraction", f"must be in (0, 1), got {self.stance_fraction}")
 
 

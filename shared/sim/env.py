@@ -389,7 +389,8 @@ class ParkourEnv(VecEnv):
         self.yaw_steps[torch.arange(n, device=dev), slot] = wrap_to_pi(yaw - self.prev_yaw)
         self.prev_yaw = yaw
         s.heading_rate = self.yaw_steps.sum(-1) / (self.episode_length_buf.clamp(max=self.heading_window) * self.dt)
-        self._goal_state(s, yaw)
+        if cfg.rewards.goal_heading or cfg.rewards.goal_velocity:  # only the goal terms read these fields
+            self._goal_state(s, yaw)
 
         # terminations
         tc = cfg.terminations

@@ -65,7 +65,8 @@ class MdpState:
     moving: torch.Tensor
     """[N] bool: the command's norm is above the stand threshold."""
     goal_heading_error: torch.Tensor
-    """[N] bearing of the current goal from the base heading (rad, wrapped; 0 where no goal is steered to)."""
+    """[N] bearing of the current goal from the base heading (rad, wrapped; 0 where no goal is steered to).
+    This and the two below are filled only while a goal term has a weight (0 otherwise)."""
     goal_velocity: torch.Tensor
     """[N] base speed (m/s, world xy) along the unit vector to the current goal (0 where no goal is steered to)."""
     goal_speed: torch.Tensor
