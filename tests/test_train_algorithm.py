@@ -683,3 +683,16 @@ def test_symmetry_is_off_by_default_and_in_the_train_config():
         build(TrainConfig, {"symmetry": {"augmentation": True, "start_iteration": -1}}, "train")
     with pytest.raises(ConfigError, match="mirror_loss_coef"):
         build(TrainConfig, {"symmetry": {"mirror_loss_coef": -1.0}}, "train")
+
+
+def test_update_calls_the_iteration_hook_with_the_iteration_of_the_next_rollout(motion_file):
+    torch.manual_seed(0)
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg("shared.models.baselines:MLPActor", motion_file),
+                                       "cpu")
+    seen: list[int] = []
+    alg.iteration_hook = seen.append
+    alg.num_updates = 7  # as a resume at iteration 7 sets it
+    for _ in range(2):
+        rollout(alg)
+        alg.update()
+    assert seen == [8, 9]

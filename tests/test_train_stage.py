@@ -112,11 +112,14 @@ def test_evaluate_checkpoint_repeats_the_stage_evaluation_of_that_iteration(repo
 def test_resume_continues_from_checkpoint(repo: Path) -> None:
     proc = subprocess.run([sys.executable, "-m", "shared.pipeline.cli", "-C", str(repo), "run", "-p", "smoke",
                            "train@parkourformer", "-s",
-                           "train@parkourformer.resume_from=artifacts/train/parkourformer/checkpoints/model_1.pt"],
+                           "train@parkourformer.resume_from=artifacts/train/parkourformer/checkpoints/model_1.pt",
+                           "-s", "train@parkourformer.phase={start_iteration: 3, rewards: {alive: 1.5}}"],
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-4000:]
     log = (repo / "artifacts/train/parkourformer/log.txt").read_text()
     assert "resumed from artifacts/train/parkourformer/checkpoints/model_1.pt at iteration 2" in log
+    # the phase begins after iteration 2's update, before iteration 3's rollout, and only once
+    assert log.count("train: phase from iteration") == 1 and "train: phase from iteration 3: alive 1.5" in log
     metrics = pq.read_table(repo / "artifacts/train/parkourformer/metrics.parquet")
     assert metrics["iteration"].to_pylist() == [2, 3]
     assert sorted(p.name for p in (repo / "artifacts/train/parkourformer/checkpoints").glob("model_*.pt")) == \

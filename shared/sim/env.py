@@ -19,6 +19,7 @@ later call outside it. The returned tensors are inference tensors; clone one to 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 
 import torch
 from rsl_rl.env import VecEnv
@@ -313,6 +314,22 @@ class ParkourEnv(VecEnv):
     def get_observations(self) -> TensorDict:
         """The current observation groups."""
         return self._obs
+
+    def set_reward_weights(self, weights: dict[str, float]) -> None:
+        """Replace these reward weights from the next step on (a later training phase); the logged sums restart.
+
+        The config is replaced, not edited, so envs built from the old one (train's EvalEnvs) keep theirs, and
+        EnvConfig's checks run on the new weights.
+        """
+        known = self.cfg.rewards.weights()
+        unknown = sorted(set(weights) - set(known))
+        if unknown:
+            raise KeyError(f"rewards: no reward term named {unknown} (terms: {sorted(known)})")
+        rewards_cfg = dataclasses.replace(self.cfg.rewards, **{k: float(v) for k, v in weights.items()})
+        self.cfg = dataclasses.replace(self.cfg, rewards=rewards_cfg)
+        terms = [k for k, w in rewards_cfg.weights().items() if w != 0.0]
+        self._reward_sum_buf = torch.zeros(len(terms), self.num_envs, device=self.device)
+        self.reward_sums = dict(zip(terms, self._reward_sum_buf, strict=True))
 
     def reset(self) -> TensorDict:
         """Start a new episode in every env (same rows, fresh spawns and randomisation); the observations."""

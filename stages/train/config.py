@@ -14,7 +14,7 @@ from typing import Any, Literal
 from shared import policy_obs
 from shared.config import require, to_dict
 from shared.g1 import CONTROL_DT
-from shared.sim.config import EnvConfig
+from shared.sim.config import EnvConfig, RewardConfig
 from stages.train.objectives import AmpConfig, PredictionConfig
 
 ACTORS: dict[str, str] = {
@@ -219,6 +219,32 @@ class AssistConfig:
 
 
 @dataclass
+class PhaseConfig:
+    """A later training phase (off by default): from ``start_iteration`` on, ``rewards`` replaces those env
+    reward weights (``stages/train/phase.py``). The cpu teacher learns its balance under a large alive bonus,
+    which then pays a shuffle as well as a walk; the phase lowers it once the balance is there, when the
+    mirror joins (distill_eval README, "A walking phase")."""
+
+    start_iteration: int = 0
+    """First training iteration of the phase (0: no phase); a resume past it starts in the phase."""
+    rewards: dict[str, float] = field(default_factory=dict)
+    """``env.rewards`` weights of the phase, by term name; the others keep the run's."""
+
+    def __post_init__(self) -> None:
+        require(self.start_iteration >= 0, "start_iteration", f"must be >= 0, got {self.start_iteration}")
+        require(self.start_iteration > 0 or not self.rewards, "start_iteration",
+                "is 0 (no phase) but phase rewards are set: give the phase's first iteration, or set env.rewards "
+                "for the whole run")
+        unknown = sorted(set(self.rewards) - set(RewardConfig().weights()))
+        require(not unknown, "rewards", f"no reward term named {unknown}")
+
+    @property
+    def enabled(self) -> bool:
+        """Whether the run has a phase."""
+        return self.start_iteration > 0 and bool(self.rewards)
+
+
+@dataclass
 class TrainConfig:
     """The train stage."""
 
@@ -249,6 +275,7 @@ class TrainConfig:
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     warm_start: WarmStartConfig = field(default_factory=WarmStartConfig)
     assist: AssistConfig = field(default_factory=AssistConfig)
+    phase: PhaseConfig = field(default_factory=PhaseConfig)
 
     def __post_init__(self) -> None:
         require(self.iterations >= 1, "iterations", f"must be >= 1, got {self.iterations}")

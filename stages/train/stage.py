@@ -39,6 +39,7 @@ from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import EvalEnvs, Evaluation
 from stages.train.evaluate_checkpoint import evaluate_policy, nan_to_null
+from stages.train.phase import Phase
 from stages.train.runner import TrainRunner
 from stages.train.warm_start import warm_start
 
@@ -143,12 +144,16 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
     # The training env's config (its terrain and tiles), with the protocol's overrides, in envs of its own.
     evals = EvalEnvs(env.cfg, tiles, ev.rows, ev.episodes, ev.steps, ev.speed, ev.seed, ev.flat) \
         if rank == 0 and ev.steps else None
-    before = _evaluate(evals, runner, cfg, env.cfg, f"iteration {resume_it}")
+    run_cfg = env.cfg  # the phase replaces env.cfg's rewards; the evaluations keep the run's config
+    before = _evaluate(evals, runner, cfg, run_cfg, f"iteration {resume_it}")
+    if cfg.phase.enabled:
+        runner.alg.iteration_hook = Phase(env, cfg.phase)
+        runner.alg.iteration_hook(resume_it)
     runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
     if rank != 0:
         env.close()
         return
-    after = _evaluate(evals, runner, cfg, env.cfg, f"iteration {runner.current_learning_iteration}")
+    after = _evaluate(evals, runner, cfg, run_cfg, f"iteration {runner.current_learning_iteration}")
     env.close()
     if evals is not None:
         evals.close()

@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import re
 from collections import defaultdict
+from collections.abc import Callable
 from itertools import chain
 
 import torch
@@ -156,6 +157,8 @@ class JointPPO(PPO):
         """Last measured actor-gradient norms of the surrogate and of c2 L_pred (``grad_norm_every``)."""
         self.num_updates = 0
         """Calls of ``update`` so far (the runner sets it to the iteration a resume continues from)."""
+        self.iteration_hook: Callable[[int], None] | None = None
+        """Called after each update with the iteration the next rollout belongs to (``stages/train/phase.py``)."""
         self.last_losses: dict[str, float] = {}
         """Loss dict of the last ``update`` (for a stage's metrics table; rsl-rl's logger gets it too)."""
 
@@ -349,6 +352,8 @@ class JointPPO(PPO):
         self.critic.update_normalization(obs)
         st.clear()
         self.num_updates += 1
+        if self.iteration_hook is not None:
+            self.iteration_hook(self.num_updates)
         losses = {key: value / max(num_updates, 1) for key, value in sums.items()}
         if logged_symmetry is not None:
             losses["symmetry"] = logged_symmetry  # the first mini-batch's (see above)
