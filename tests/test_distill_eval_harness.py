@@ -68,6 +68,10 @@ def test_default_success_is_a_traversal_to_the_first_goal(smoke_terrain) -> None
     row0 = [x for x in recs if x["row"] == 0]
     assert row0 and all(x["success"] and x["goals_reached"] == 1 and x["num_goals"] == 1 for x in row0)
     assert all(1.0 < x["time_to_goal"] < 5.0 for x in row0)  # 1.775 m at <= 0.8 m/s
+    # progress: the goal is 1.775 m from the spawn, and the walker stops within the 0.4 m radius
+    assert all(1.775 - 0.4 < x["progress"] <= 1.775 + 1e-3 for x in row0)
+    row1 = [x for x in recs if x["row"] == 1]  # the wide gap: it falls in on the way
+    assert row1 and all(not x["success"] and x["progress"] < 1.775 - 0.4 for x in row1)
 
 
 def test_goal_paths_and_a_protocol_no_policy_could_meet_is_flagged(smoke_terrain) -> None:
@@ -102,6 +106,7 @@ def test_zero_policy_falls_and_scores_no_success() -> None:
     for x in recs:
         chord = math.hypot(x["path_x"][-1] - x["path_x"][0], x["path_y"][-1] - x["path_y"][0])
         assert chord <= x["distance"] + 1e-4
+        assert abs(x["progress"]) <= x["distance"] + 1e-4  # no nearer to the goal than the base moved
 
 
 def _rollout_obs(env: ParkourEnv, steps: int) -> list:

@@ -73,7 +73,7 @@ def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terra
     # 2 models x 3 settings x 2 types x 2 rows x 2 episodes
     assert t.num_rows == 2 * 3 * 2 * 2 * 2
     for col in ("model", "checkpoint_hash", "terrain_type", "row", "seed", "noise", "success", "goals_reached",
-                "target_near_ratio", "tracking_vel", "distance", "time_to_goal", "termination",
+                "target_near_ratio", "tracking_vel", "distance", "progress", "time_to_goal", "termination",
                 "edge_contacts_per_step", "joint_limit_hits", "torque_limit_hits", "path_x"):
         assert col in t.column_names, col
     rows = t.to_pylist()
@@ -97,6 +97,13 @@ def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terra
     _, _, _, value, low, high, count = line.split(",")
     assert int(count) == n == 4 and float(value) == pytest.approx(100 * k / n)
     assert float(low) == pytest.approx(100 * lo, rel=1e-5) and float(high) == pytest.approx(100 * hi, rel=1e-5)
+    # survival and progress per type, from the same episodes
+    assert "## Survival (%) to the timeout per terrain type" in md and "## Progress toward the goal (m)" in md
+    line = next(r for r in csv_rows if r.startswith("survival,mlp_pt,gaps_crossing,"))
+    assert float(line.split(",")[3]) == pytest.approx(100 * sum(r["termination"] == "timeout" for r in sel) / len(sel))
+    line = next(r for r in csv_rows if r.startswith("progress_m,mlp_pt,mean,"))
+    train_rows = [r["progress"] for r in a if r["noise"] == "train"]
+    assert float(line.split(",")[3]) == pytest.approx(sum(train_rows) / len(train_rows), rel=1e-5, abs=1e-6)
     # success by difficulty row, labelled with the row's difficulty (smoke: 2 rows, d 0 and 1)
     assert "## Success rate (%) per difficulty row (`train`): mlp_pt" in md and "| row 1 (d 1.00) |" in md
     line = next(r for r in csv_rows if r.startswith("row_success:mlp_pt,row 1 (d 1.00),gaps_crossing,"))

@@ -118,6 +118,8 @@ class _EpisodeTracker:
         """Steps since the wave started (every env's clock, running or not)."""
         self.prev_xy = env.backend.state("qpos")[:, :2].float().clone()
         self.xy: list[torch.Tensor] = [self.prev_xy.clone()]
+        self.end_xy = self.prev_xy.clone()
+        """[N, 2] base xy on the episode's last step (held once it has ended)."""
         self.soft_lower = torch.as_tensor(SOFT_JOINT_LOWER, dtype=torch.float32, device=dev)
         self.soft_upper = torch.as_tensor(SOFT_JOINT_UPPER, dtype=torch.float32, device=dev)
         self.effort = torch.as_tensor(ACTUATORS.effort_limit, dtype=torch.float32, device=dev)
@@ -136,6 +138,7 @@ class _EpisodeTracker:
         xy = s.base_pos[:, :2]
         self.path += f * (xy - self.prev_xy).norm(dim=-1)
         self.prev_xy = xy.clone()
+        self.end_xy = torch.where(run[:, None], xy, self.end_xy)
         feet = env.backend.derived("xpos")[:, env.foot_ids, :2].float()  # [N, 2, 2]
         ground = env.hmap.height_at(feet[:, :, None, :] + self.edge_offsets)  # [N, 2, P]
         on_edge = (ground.amax(-1) - ground.amin(-1)) > EDGE_HEIGHT
@@ -209,6 +212,9 @@ def _records(env: ParkourEnv, t: _EpisodeTracker, batch: list[tuple[Cell, int]],
              wave_seed: int) -> list[dict[str, Any]]:
     steps = t.steps.clamp(min=1)
     xy = torch.stack(t.xy, dim=1).cpu()  # [N, K, 2]
+    # the protocol's last goal (the table is cut to protocol.goals): how much nearer the episode ended than it began
+    goal = env.tiles.goals[tile, env.tiles.num_goals[tile] - 1, :2].cpu()  # [N, 2]
+    progress = ((goal - xy[:, 0]).norm(dim=-1) - (goal - t.end_xy.cpu()).norm(dim=-1)).tolist()
     out = []
     for i, (cell, ep) in enumerate(batch):
         if int(tile[i]) != cell.tile:
@@ -219,7 +225,7 @@ def _records(env: ParkourEnv, t: _EpisodeTracker, batch: list[tuple[Cell, int]],
             "success": bool(t.success[i]), "goals_reached": int(t.goals[i]),
             "num_goals": int(env.tiles.num_goals[cell.tile]),
             "target_near_ratio": float(t.near[i] / steps[i]), "tracking_vel": float(t.track[i] / steps[i]),
-            "distance": float(t.path[i]), "time_to_goal": float(t.time_to_goal[i]),
+            "distance": float(t.path[i]), "progress": progress[i], "time_to_goal": float(t.time_to_goal[i]),
             "duration_s": float(t.steps[i] * env.dt), "termination": CAUSES[int(t.cause[i])],
             "edge_contacts_per_step": float(t.edge_contacts[i] / steps[i]),
             "joint_limit_hits": int(t.joint_limit_hits[i]), "torque_limit_hits": int(t.torque_limit_hits[i]),

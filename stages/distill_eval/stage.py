@@ -111,13 +111,24 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
              "\n## Table 2: target-near ratio and tracking velocity\n",
              tables.markdown(t2, ["target_near_ratio", "tracking_vel"], ["Target Near Ratio", "Tracking Vel"],
                              digits=3)]
+    t_surv = tables.survival_table(table, models, noise, types)
+    parts += ["\n## Survival (%) to the timeout per terrain type\n",
+              tables.markdown(t_surv, [*types, "mean"], [*types, "Mean"])]
+    if "progress" in table.column_names:  # eval.parquet files written before the column lack it
+        t_prog = tables.progress_table(table, models, noise, types)
+        parts += ["\n## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it "
+                  "began (success needs the goal distance less the 0.4 m radius)\n",
+                  tables.markdown(t_prog, [*types, "mean"], [*types, "Mean"], digits=2)]
     if "perception" in table.column_names:
         scan = sorted({m for m, p in zip(table["model"].to_pylist(), table["perception"].to_pylist(), strict=True)
                        if p == "height_scan"})
         if scan:
             parts.insert(1, f"Evaluated with the privileged height scan instead of depth: {', '.join(scan)} "
                             "(no depth noise reaches it: its noise-sweep rows are the same episodes).\n")
-    sections = [("table1_success", t1, [*types, "mean"]), ("table2", t2, ["target_near_ratio", "tracking_vel"])]
+    sections = [("table1_success", t1, [*types, "mean"]), ("table2", t2, ["target_near_ratio", "tracking_vel"]),
+                ("survival", t_surv, [*types, "mean"])]
+    if "progress" in table.column_names:
+        sections.append(("progress_m", t_prog, [*types, "mean"]))
     if abl:
         parts += ["\n## Table 3: ablations, success rate (%)\n", tables.markdown(t3, [*types, "mean"], [*types, "Mean"])]
         sections.append(("table3_ablation_success", t3, [*types, "mean"]))

@@ -1,5 +1,6 @@
 """The paper's tables from eval.parquet: success per terrain type (Tables 1 and 3), target-near ratio and
 tracking velocity (Table 2), success per noise setting; each figure with its 95% interval and episode count.
+Beside them, survival and progress toward the goal per type: where success is 0, they say how far off it is.
 
 Success is a proportion: its interval is Wilson's score interval. Target-near ratio and tracking
 velocity are per-episode means: their interval is mean +- 1.96 standard errors.
@@ -72,6 +73,35 @@ def metric_table(table: pa.Table, models: list[str], noise: str) -> list[dict]:
         for k in ("target_near_ratio", "tracking_vel"):
             v, lo, hi = mean_interval([r[k] for r in mine])
             rec[k] = {"value": v, "low": lo, "high": hi, "n": len(mine)}
+        out.append(rec)
+    return out
+
+
+def survival_table(table: pa.Table, models: list[str], noise: str, types: list[str]) -> list[dict]:
+    """Survival % (episodes that ran to the timeout) per model and type, with Wilson bounds and counts."""
+    rows = [r for r in _rows(table) if r["noise"] == noise]
+    out = []
+    for m in models:
+        rec: dict = {"model": m}
+        for t in [*types, "mean"]:
+            sel = [r for r in rows if r["model"] == m and (t == "mean" or r["terrain_type"] == t)]
+            k, n = sum(r["termination"] == "timeout" for r in sel), len(sel)
+            lo, hi = wilson(k, n)
+            rec[t] = {"value": 100.0 * k / n if n else math.nan, "low": 100 * lo, "high": 100 * hi, "n": n}
+        out.append(rec)
+    return out
+
+
+def progress_table(table: pa.Table, models: list[str], noise: str, types: list[str]) -> list[dict]:
+    """Mean progress toward the goal (m) per model and type, with its 95% interval and count."""
+    rows = [r for r in _rows(table) if r["noise"] == noise]
+    out = []
+    for m in models:
+        rec: dict = {"model": m}
+        for t in [*types, "mean"]:
+            sel = [r["progress"] for r in rows if r["model"] == m and (t == "mean" or r["terrain_type"] == t)]
+            v, lo, hi = mean_interval(sel)
+            rec[t] = {"value": v, "low": lo, "high": hi, "n": len(sel)}
         out.append(rec)
     return out
 
