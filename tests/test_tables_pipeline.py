@@ -8,6 +8,7 @@ import shutil
 import subprocess
 import sys
 import time
+from csv import reader
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -54,19 +55,32 @@ def test_smoke_tables_end_to_end_then_noop_then_one_instance(tmp_path: Path) -> 
     for table in ("Table 1", "Table 2", "Table 3"):
         assert f"## {table}" in md
     t1 = md.split("## Table 1")[1].split("## Table 2")[0]
-    t3 = md.split("## Table 3")[1]
+    t3 = md.split("## Table 3")[1].split("## Survival")[0]
     rows1 = [x.split(" | ")[0] for x in t1.splitlines() if x.startswith("| ") and "---" not in x][1:]
     rows3 = [x.split(" | ")[0] for x in t3.splitlines() if x.startswith("| ") and "---" not in x][1:]
     assert rows1 == ["| 1-MLP(w/o MoE)", "| 4-MLP(MoE)", "| Vanilla Transformer", "| Ours(ParkourFormer)"]
     assert rows3 == ["| Ours(ParkourFormer)", "| w/o supervise signal(MSE)", "| w/o RGB-D Query",
                      "| w/o RGB-D in the query only", "| w/o future prediction"]
     assert "| Model/Terrain | Boxes | Walk Over Obstacles |" in t1 and "(9) |" in t1  # 9 episodes in the mean
+    ep = pq.read_table(out / "eval.parquet")
     tex = (out / "tables.tex").read_text()
     assert tex.count("\\begin{tabular}{lcccccccccc}") == 2 and "\\begin{tabular}{lcc}" in tex
     assert "w/o future prediction &" in tex and "\\scriptsize[" in tex
     csv = (out / "tables.csv").read_text().splitlines()
-    assert csv[0] == "table,model,column,value,low,high,episodes" and len(csv) == 1 + 4 * 10 + 4 * 2 + 5 * 10
-    ep = pq.read_table(out / "eval.parquet")
+    # Tables 1-3, then survival and progress for each of the 8 instances once (ParkourFormer is in 1 and 3)
+    assert csv[0] == "table,model,column,value,low,high,episodes"
+    assert len(csv) == 1 + 4 * 10 + 4 * 2 + 5 * 10 + 2 * 8 * 10
+    surv = [r for r in reader(csv) if r[0] == "survival"]
+    prog = [r for r in reader(csv) if r[0] == "progress_m"]
+    assert len({r[1] for r in surv}) == len({r[1] for r in prog}) == 8
+    assert all(0.0 <= float(r[3]) <= 100.0 and r[6] == ("9" if r[2] == "mean" else "1") for r in surv)
+    # the progress table's mean is the mean of the episodes' progress (the csv keeps 6 significant digits)
+    by_model = {m: [r["progress"] for r in ep.to_pylist() if r["model"] == m] for m in INSTANCES}
+    means = {r[1]: float(r[3]) for r in prog if r[2] == "mean"}
+    label = {"mlp": "1-MLP(w/o MoE)", "parkourformer": "Ours(ParkourFormer)"}
+    for key, name in label.items():
+        assert means[name] == pytest.approx(sum(by_model[key]) / 9, rel=1e-5, abs=1e-6)
+    assert "## Survival (%) to the timeout" in md and "## Progress toward the goal (m)" in md
     assert sorted(set(ep["model"].to_pylist())) == sorted(INSTANCES) and ep.num_rows == 8 * 9
     # every instance ran the same cells and seeds
     cells = {m: sorted((r["terrain_type"], r["row"], r["seed"]) for r in ep.to_pylist() if r["model"] == m)

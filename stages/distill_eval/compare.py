@@ -6,7 +6,8 @@ same protocol (cells, episodes, seeds) under one depth-noise setting. Writes ``a
 - ``eval.parquet``: one row per episode, ``model`` the instance key;
 - ``tables.md`` / ``tables.csv`` / ``tables.tex``: Table 1 (success % per terrain type, the actors),
   Table 2 (target-near ratio, tracking velocity), Table 3 (ablations), each cell with its 95% interval
-  and episode count; the LaTeX file holds one ``tabular`` per table in the paper's layout;
+  and episode count, then survival and progress toward the goal per type for every instance; the LaTeX
+  file holds one ``tabular`` per paper table in the paper's layout;
 - ``training_dynamics.png``: tracking reward and losses over iterations, one line per instance.
 """
 
@@ -75,6 +76,10 @@ def write_tables(table: pa.Table, cfg: CompareConfig, out: Path) -> str:
     t3 = labelled(tables.success_table(table, [m for m in cfg.table3 if m in present], cfg.noise, types))
     m2 = ["target_near_ratio", "tracking_vel"]
     h2 = ["Target Near Ratio", "Tracking Vel"]
+    # beside the paper's tables, every instance once: where success is 0 these say how far off it is
+    every = [m for m in dict.fromkeys([*cfg.table1, *cfg.table3]) if m in present]
+    t_surv = labelled(tables.survival_table(table, every, cfg.noise, types))
+    t_prog = labelled(tables.progress_table(table, every, cfg.noise, types))
     note = (f"Depth noise `{cfg.noise}`; {cfg.protocol.episodes} episode(s) per (terrain, row) cell, seed "
             f"{cfg.protocol.seed}, the same cells for every model. Cells: value [95% interval] (episodes); "
             "success intervals are Wilson score intervals, Table 2's mean +- 1.96 standard errors.\n")
@@ -85,10 +90,15 @@ def write_tables(table: pa.Table, cfg: CompareConfig, out: Path) -> str:
         "\n## Table 2: quantitative comparison results\n", tables.markdown(t2, m2, h2, first="Model", digits=3),
         "\n## Table 3: ablation results under different configurations (success %)\n",
         tables.markdown(t3, cols, heads, first="Model/Terrain"),
+        "\n## Survival (%) to the timeout per terrain type\n", tables.markdown(t_surv, cols, heads, first="Model"),
+        "\n## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it began "
+        "(success needs the goal distance less the 0.4 m radius)\n",
+        tables.markdown(t_prog, cols, heads, first="Model", digits=2),
     ]) + "\n"
     (out / "tables.md").write_text(md)
     tables.write_csv(out / "tables.csv", [("table1_success", t1, cols), ("table2", t2, m2),
-                                          ("table3_ablation_success", t3, cols)])
+                                          ("table3_ablation_success", t3, cols), ("survival", t_surv, cols),
+                                          ("progress_m", t_prog, cols)])
     tex = ["% Tables 1-3 (pipeline run --to tables); cells: value [95% interval] (episodes)",
            "% Table 1: performance comparison of different models across various terrains",
            tables.latex(t1, cols, heads), "",
