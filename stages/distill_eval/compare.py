@@ -90,9 +90,8 @@ def write_tables(table: pa.Table, cfg: CompareConfig, out: Path) -> str:
         "\n## Table 2: quantitative comparison results\n", tables.markdown(t2, m2, h2, first="Model", digits=3),
         "\n## Table 3: ablation results under different configurations (success %)\n",
         tables.markdown(t3, cols, heads, first="Model/Terrain"),
-        "\n## Survival (%) to the timeout per terrain type\n", tables.markdown(t_surv, cols, heads, first="Model"),
-        "\n## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it began "
-        "(success needs the goal distance less the 0.4 m radius)\n",
+        f"\n{tables.SURVIVAL_HEADING}\n", tables.markdown(t_surv, cols, heads, first="Model"),
+        f"\n{tables.PROGRESS_HEADING}\n",
         tables.markdown(t_prog, cols, heads, first="Model", digits=2),
     ]) + "\n"
     (out / "tables.md").write_text(md)

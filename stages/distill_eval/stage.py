@@ -112,12 +112,11 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
              tables.markdown(t2, ["target_near_ratio", "tracking_vel"], ["Target Near Ratio", "Tracking Vel"],
                              digits=3)]
     t_surv = tables.survival_table(table, models, noise, types)
-    parts += ["\n## Survival (%) to the timeout per terrain type\n",
+    parts += [f"\n{tables.SURVIVAL_HEADING}\n",
               tables.markdown(t_surv, [*types, "mean"], [*types, "Mean"])]
     if "progress" in table.column_names:  # eval.parquet files written before the column lack it
         t_prog = tables.progress_table(table, models, noise, types)
-        parts += ["\n## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it "
-                  "began (success needs the goal distance less the 0.4 m radius)\n",
+        parts += [f"\n{tables.PROGRESS_HEADING}\n",
                   tables.markdown(t_prog, [*types, "mean"], [*types, "Mean"], digits=2)]
     if "perception" in table.column_names:
         scan = sorted({m for m, p in zip(table["model"].to_pylist(), table["perception"].to_pylist(), strict=True)

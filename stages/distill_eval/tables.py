@@ -16,6 +16,10 @@ import pyarrow as pa
 
 Z95 = 1.959963984540054
 """Two-sided 95% normal quantile."""
+# section headings that the harness (stage.py) and the tables stage (compare.py) share
+SURVIVAL_HEADING = "## Survival (%) to the timeout per terrain type"
+PROGRESS_HEADING = ("## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it "
+                    "began (success needs the goal distance less the goal radius)")
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
