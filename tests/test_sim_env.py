@@ -1010,3 +1010,21 @@ def test_turn_cycle_is_half_the_turning_clips_difference_and_steers_the_pd_targe
         build(EnvConfig, {"gait": {"turn_clips": ["turn_l"]}})
     with pytest.raises(ValueError, match="env.gait.turn_clips.*set env.gait.reference_clip"):
         make_env(2, depth={"enabled": False}, gait={"clock": True, "turn_clips": ["turn_l", "turn_r"]})
+
+
+def test_stop_fraction_zeroes_velocity_resamples() -> None:
+    """stop_fraction: the share of velocity-mode resamples that command a stop mid-episode."""
+    over = {"velocity_fraction": 1.0, "standing_fraction": 0.0, "resample_s": [0.02, 0.02]}  # level 0 ranges
+    walk = make_env(8, commands=over)
+    stop = make_env(8, commands=over | {"stop_fraction": 1.0})
+    for env in (walk, stop):
+        assert (env.command[:, 0] > 0).all(), "the reset samples a walking command (the range starts at 0.3 m/s)"
+        env.step(torch.zeros(8, 29))
+    assert (walk.command[:, 0] >= 0.3 - 1e-6).all()
+    assert (stop.command == 0).all() and (stop.velocity_command == 0).all() and not stop.standing.any()
+    half = make_env(256, commands=over | {"stop_fraction": 0.5}, depth={"enabled": False})
+    half.step(torch.zeros(256, 29))
+    share = float((half.command.norm(dim=-1) == 0).float().mean())
+    assert 0.35 < share < 0.65, share
+    with pytest.raises(ConfigError, match="stop_fraction"):
+        build(EnvConfig, {"commands": {"stop_fraction": 1.5}})

@@ -84,6 +84,15 @@ def test_smoke_run_writes_checkpoints_and_finite_metrics(repo: Path) -> None:
     assert [r["name"] for r in turn] == ["straight", "walk_left", "walk_right", "spin_left", "spin_right"]
     assert turn[1]["command"] == [0.5, 0.0, 0.5] and turn[1]["heading_rate"] == report["heading_rate_walk_left"]
     assert len(report["stochastic"]["turn"]["before"]) == 5
+    # the stop probe: walk 40% of the 10 steps, stop, stand the rest; the share standing per schedule
+    for suffix in ("", "_sampled"):
+        for name in ("walk", "abrupt", "ramp"):
+            assert 0 <= report[f"stop_survival_{name}{suffix}"] <= 1, (name, suffix)
+    stop = report["deterministic"]["stop"]["after"]
+    assert [r["schedule"] for r in stop] == ["walk", "abrupt", "ramp"] and all(r["envs"] == 4 for r in stop)
+    assert stop[1]["walk_s"] == pytest.approx(0.08) and stop[1]["stand_s"] == pytest.approx(0.12)
+    assert report["stop_survival_abrupt"] == stop[1]["alive_at_end"] / stop[1]["alive_at_stop"]
+    assert len(report["stochastic"]["stop"]["before"]) == 3
     for mode in ("deterministic", "stochastic"):
         before, after = report[mode]["before"], report[mode]["after"]
         assert set(before) == set(after) and "flat" in after
@@ -105,7 +114,8 @@ def test_evaluate_checkpoint_repeats_the_stage_evaluation_of_that_iteration(repo
     got = json.loads(dst.read_text())
     assert got["steps"] == report["steps"] == 10
     figures = {k: v for k, v in report.items() if k.startswith(("survival_", "speed_ratio_", "tracking_",
-                                                                  "heading_rate_", "yaw_following"))}
+                                                                  "heading_rate_", "yaw_following",
+                                                                  "stop_survival_"))}
     assert len(figures) > 30 and {k: got[k] for k in figures} == figures
 
 
@@ -135,6 +145,7 @@ def test_resume_continues_from_checkpoint(repo: Path) -> None:
     ({"evaluation": {"steps": 1001}}, "evaluation.steps: must be <= the episode length (1000 steps)"),
     ({"evaluation": {"modes": ["greedy"]}}, "train.evaluation.modes"),
     ({"evaluation": {"turn_envs": -1}}, "train.evaluation.turn_envs: must be >= 0"),
+    ({"evaluation": {"stop_envs": -1}}, "train.evaluation.stop_envs: must be >= 0"),
 ])
 def test_bad_config_names_the_field(params: dict, message: str) -> None:
     with pytest.raises(ConfigError, match=re.escape(message)):

@@ -163,7 +163,7 @@ def test_augment_stacks_originals_then_mirrors() -> None:
 # ------------------------------------------------------------------ the turn probe (stages/train/turn_probe.py)
 def test_turn_probe_holds_each_command_and_measures_heading() -> None:
     from stages.train.evaluate import yaw_following
-    from stages.train.turn_probe import _with_command, probe
+    from stages.train.turn_probe import with_command, probe
 
     class Hold(torch.nn.Module):
         """Zero residual actions (the default pose under PD) that also record the commands they see."""
@@ -198,6 +198,45 @@ def test_turn_probe_holds_each_command_and_measures_heading() -> None:
     assert yaw_following(recs) == pytest.approx((0.5 - 0.5) / 2)
     assert yaw_following(recs[1:2]) == pytest.approx(0.5) and math.isnan(yaw_following(recs[:1]))
     flat = torch.zeros(1, 8 * 96)
-    patched = _with_command(flat, torch.tensor([[0.1, 0.2, 0.3]])).view(8, 96)
+    patched = with_command(flat, torch.tensor([[0.1, 0.2, 0.3]])).view(8, 96)
     assert torch.equal(patched[:, pobs.SLICES["velocity_command"]], torch.tensor([0.1, 0.2, 0.3]).expand(8, 3))
     assert torch.isclose(patched.abs().sum(), torch.tensor(8 * 0.6))
+
+
+# ------------------------------------------------------------------ the stop probe (stages/train/stop_probe.py)
+def test_stop_probe_walks_then_stops_by_each_schedule() -> None:
+    from stages.train.stop_probe import SCHEDULES, forward_command, probe
+
+    assert [forward_command(s, 0.5, 0.6, 1.0, 1.0) for s in SCHEDULES] == [0.6, 0.6, 0.6]
+    assert [forward_command(s, 1.5, 0.6, 1.0, 1.0) for s in SCHEDULES] == [0.6, 0.0, pytest.approx(0.3)]
+    assert [forward_command(s, 2.5, 0.6, 1.0, 1.0) for s in SCHEDULES] == [0.6, 0.0, 0.0]
+    with pytest.raises(ValueError, match="'glide'"):
+        forward_command("glide", 0.0, 0.6, 1.0, 1.0)
+
+    class Hold(torch.nn.Module):
+        """Zero residual actions that record the newest frame's command."""
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.seen: list[torch.Tensor] = []
+
+        def forward(self, obs, stochastic_output: bool = False) -> torch.Tensor:
+            frames = obs["policy"].reshape(len(obs["policy"]), pobs.HISTORY, -1)
+            self.seen.append(frames[:, -1, pobs.SLICES["velocity_command"]].clone() / pobs.SCALES["velocity_command"])
+            return torch.zeros(len(frames), 29)
+
+    actor = Hold()
+    cfg = {k: v for k, v in QUIET.items() if k != "terrain"}
+    recs = probe(actor, cfg, envs_per_schedule=1, speed=0.6, walk_s=0.2, stand_s=0.4, ramp_s=0.2)
+    assert [r["schedule"] for r in recs] == list(SCHEDULES) and len(actor.seen) == 30
+    vx = torch.stack([s[:, 0] for s in actor.seen])  # [steps, schedules] forward command the policy saw
+    assert torch.allclose(vx[:10], torch.full((10, 3), 0.6), atol=1e-5)  # walking before the stop
+    assert torch.allclose(vx[10:, 0], torch.full((20,), 0.6), atol=1e-5)  # walk holds its command
+    assert (vx[10:, 1] == 0).all()  # abrupt: zero from the stop on
+    ramp = vx[10:, 2]
+    # ramp: down 0.06 m/s a step from the stop; 0.06 is below the stand threshold (0.1) and zeroed
+    want = torch.tensor([0.6 - 0.06 * k for k in range(9)] + [0.0] * 11)
+    assert torch.allclose(ramp, want, atol=1e-5), ramp
+    # the default pose under PD stands the 0.6 s: every env alive, no fall to time
+    assert all(r["alive_at_stop"] == 1 and r["alive_at_end"] == 1 and r["median_fall_after_stop_s"] is None
+               for r in recs), recs

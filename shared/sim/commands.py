@@ -5,7 +5,8 @@ a per-env limit drawn from ``lin_vel_x`` (resampled every 8-12 s), yaw rate = ya
 error; a goal within ``goal_radius`` is reached and the next one (if any) becomes current.
 Velocity mode: (vx, vy, yaw rate) drawn uniformly from the ranges of the command curriculum's
 level, resampled every 8-12 s. A share ``standing_fraction`` of episodes gets a zero command
-throughout, and any command below ``stand_threshold`` is zeroed (a stand command).
+throughout, a share ``stop_fraction`` of the velocity resamples commands zero (a stop mid-episode), and
+any command below ``stand_threshold`` is zeroed (a stand command).
 """
 
 from __future__ import annotations

@@ -106,6 +106,10 @@ class CommandConfig:
     """Interval (s) between command (velocity mode) or speed-limit (goal mode) resamples."""
     standing_fraction: float = 0.05
     """Share of envs (drawn per episode) that get a zero command for the whole episode."""
+    stop_fraction: float = 0.0
+    """Velocity mode: share of the resamples (drawn per resample) whose new command is zero, so episodes
+    hold walk-to-stop transitions, as the harness's goal mode does at the last goal (Isaac Lab draws its
+    standing envs per resample, too); ``standing_fraction`` covers whole standing episodes."""
     goal_radius: float = 0.4
     """A goal counts as reached within this distance (m) (FACTS §4)."""
     stand_threshold: float = 0.1
@@ -121,7 +125,7 @@ class CommandConfig:
             flo, fhi = getattr(self, full)
             require(flo <= lo and hi <= fhi, init, f"{[lo, hi]} must lie inside {full} {[flo, fhi]}")
         require(self.resample_s[0] > 0, "resample_s", "must be > 0")
-        for k in ("standing_fraction", "velocity_fraction"):
+        for k in ("standing_fraction", "stop_fraction", "velocity_fraction"):
             require(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
         require(0 < self.curriculum_step <= 1, "curriculum_step", "must be in (0, 1]")
         require(0 < self.curriculum_threshold < 1, "curriculum_threshold", "must be in (0, 1)")

@@ -527,6 +527,9 @@ class ParkourEnv(VecEnv):
             self.speed_limit[due] = commands.sample_speed_limit(len(due), cc, self.generator, dev)
             self.velocity_command[due] = commands.sample_velocity(len(due), cc.ranges(self.command_level),
                                                                   self.generator, dev)
+            if cc.stop_fraction > 0:
+                stop = torch.rand(len(due), generator=self.generator, device=dev) < cc.stop_fraction
+                self.velocity_command[due[stop]] = 0.0
             self.resample_timer[due] = commands.sample_resample_time(len(due), cc, self.generator, dev)
         goal_xy = self.tiles.goals[self.tile, self.goal_index.clamp(max=self.tiles.goals.shape[1] - 1), :2]
         self.command = self._command(commands.goal_command(base_xy, base_yaw, goal_xy, self.speed_limit, cc),

@@ -130,6 +130,9 @@ class EvaluationConfig:
     turn_envs: int = 4
     """Envs per held command of the turn probe (``turn_probe.py``, for ``steps`` on a flat grid, each
     mode): ``heading_rate_<command>`` and ``yaw_following`` in evaluation.json; 0 skips it."""
+    stop_envs: int = 4
+    """Envs per schedule of the stop probe (``stop_probe.py``: walk 4 s, stop, stand 8 s on a flat grid, each
+    mode): ``stop_survival_<schedule>`` in evaluation.json; 0 skips it."""
 
     def __post_init__(self) -> None:
         require(self.steps >= 0, "steps", f"must be >= 0, got {self.steps}")
@@ -138,6 +141,7 @@ class EvaluationConfig:
         require(all(r >= 0 for r in self.rows), "rows", "must be >= 0")
         require(self.episodes >= 1, "episodes", "must be >= 1")
         require(self.turn_envs >= 0, "turn_envs", f"must be >= 0, got {self.turn_envs}")
+        require(self.stop_envs >= 0, "stop_envs", f"must be >= 0, got {self.stop_envs}")
         require(0 < self.speed[0] <= self.speed[1], "speed", f"must satisfy 0 < min <= max, got {list(self.speed)}")
 
 

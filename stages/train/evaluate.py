@@ -14,8 +14,10 @@ speed), ``yaw_rate_error`` (mean |w_z|, rad/s, the command being 0), ``tracking`
 exp(-|v_cmd - v|^2 / std^2)) and ``distance`` (path length, m), each averaged over episodes, with
 the per-step figures over the steps an episode survived.
 
-Straight walks cannot show whether a policy turns on command; the stage adds the turn probe
-(``turn_probe.py``: held yaw commands on the flat grid) and its ``yaw_following``.
+Straight walks cannot show whether a policy turns on command, nor whether it stands when told to stop
+(the harness's goal mode stops it at the last goal); the stage adds the turn probe (``turn_probe.py``:
+held yaw commands on the flat grid) and its ``yaw_following``, and the stop probe (``stop_probe.py``:
+walk, stop, stand) and its ``stop_survival``.
 ``python -m stages.train.evaluate_checkpoint CHECKPOINT`` runs it on any checkpoint of a run.
 """
 
@@ -66,10 +68,13 @@ class Evaluation:
     types: dict[str, TypeResult] = field(default_factory=dict)
     turn: list[dict] = field(default_factory=list)
     """The turn probe's records (``turn_probe.probe``), each with its command's ``name``; empty when off."""
+    stop: list[dict] = field(default_factory=list)
+    """The stop probe's records (``stop_probe.probe``), one per schedule; empty when off."""
 
     def flat(self, suffix: str = "") -> dict[str, float]:
         """``<metric>_<type><suffix>`` fields (plus ``_all``), then ``heading_rate_<command><suffix>`` and
-        ``yaw_following<suffix>`` when the turn probe ran, for evaluation.json."""
+        ``yaw_following<suffix>`` when the turn probe ran and ``stop_survival_<schedule><suffix>`` when the
+        stop probe did, for evaluation.json."""
         out = {}
         for name, r in self.types.items():
             key = TYPE_ALIAS.get(name, name)
@@ -79,7 +84,14 @@ class Evaluation:
             out[f"heading_rate_{rec['name']}{suffix}"] = rec["heading_rate"]
         if self.turn:
             out[f"yaw_following{suffix}"] = yaw_following(self.turn)
+        for rec in self.stop:
+            out[f"stop_survival_{rec['schedule']}{suffix}"] = stop_survival(rec)
         return out
+
+
+def stop_survival(record: dict) -> float:
+    """Share of a stop-probe schedule's envs alive at the stop that still stand at the end (nan if none)."""
+    return record["alive_at_end"] / record["alive_at_stop"] if record["alive_at_stop"] else float("nan")
 
 
 def yaw_following(records: list[dict]) -> float:

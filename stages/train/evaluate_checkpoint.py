@@ -2,7 +2,7 @@
 
 ``python -m stages.train.evaluate_checkpoint CHECKPOINT`` evaluates a checkpoint of a run without
 resuming it: the run's own ``evaluation`` settings (from ``train_cfg.json``), its training tiles
-(``train_tiles.parquet``), mean and sampled action and the turn probe, i.e. the figures
+(``train_tiles.parquet``), mean and sampled action and the turn and stop probes, i.e. the figures
 ``evaluation.json`` would hold had the run ended at that iteration.
 """
 
@@ -19,9 +19,9 @@ from shared.config import build, to_dict
 from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
 from shared.g1.description import CONTROL_DT
 from shared.sim import EnvConfig
-from stages.train import turn_probe
+from stages.train import stop_probe, turn_probe
 from stages.train.config import EvaluationConfig
-from stages.train.evaluate import EvalEnvs, Evaluation, yaw_following
+from stages.train.evaluate import EvalEnvs, Evaluation, stop_survival, yaw_following
 
 
 def nan_to_null(x):
@@ -35,7 +35,7 @@ def nan_to_null(x):
 
 
 def print_evaluation(e: Evaluation, when: str) -> None:
-    """The stage's log lines of one evaluation: per type, then the turn probe."""
+    """The stage's log lines of one evaluation: per type, then the turn and stop probes."""
     mode = "stochastic" if e.stochastic else "deterministic"
     for name, r in e.types.items():
         print(f"train: evaluation at {when} ({mode}) {name:20s} survival {r.survival:.0%}  speed ratio "
@@ -45,11 +45,15 @@ def print_evaluation(e: Evaluation, when: str) -> None:
         rates = "  ".join(f"{r['name']} {r['heading_rate']:+.2f}" for r in e.turn)
         print(f"train: turn probe at {when} ({mode}) heading rate (rad/s) {rates}  yaw following "
               f"{yaw_following(e.turn):.2f}", flush=True)
+    if e.stop:
+        alive = "  ".join(f"{r['schedule']} {stop_survival(r):.0%}" for r in e.stop)
+        print(f"train: stop probe at {when} ({mode}) still standing {e.stop[0]['stand_s']:.1f} s after the stop: "
+              f"{alive}", flush=True)
 
 
 def evaluate_policy(policy: torch.nn.Module, evals: EvalEnvs, env_cfg: EnvConfig | dict, ev: EvaluationConfig,
                     when: str) -> dict[str, Evaluation]:
-    """Every configured mode of ``ev`` (train's ``EvaluationConfig``) on ``evals``, with the turn probe; printed."""
+    """Every configured mode of ``ev`` (train's ``EvaluationConfig``) on ``evals``, with the probes; printed."""
     out = {}
     for mode in ev.modes:
         stochastic = mode == "stochastic"
@@ -57,6 +61,10 @@ def evaluate_policy(policy: torch.nn.Module, evals: EvalEnvs, env_cfg: EnvConfig
         if ev.turn_envs:
             recs = turn_probe.probe(policy, env_cfg, None, ev.turn_envs, ev.steps * CONTROL_DT, ev.seed, stochastic)
             e.turn = [{"name": n} | r for n, r in zip(turn_probe.COMMANDS, recs, strict=True)]
+        if ev.stop_envs:
+            seconds = ev.steps * CONTROL_DT  # walk 40% of the evaluation's length, then stand the rest
+            e.stop = stop_probe.probe(policy, env_cfg, ev.stop_envs, walk_s=0.4 * seconds, stand_s=0.6 * seconds,
+                                      seed=ev.seed, stochastic=stochastic)
         out[mode] = e
         print_evaluation(e, when)
     return out

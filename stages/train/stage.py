@@ -169,7 +169,7 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
 
 def _evaluate(evals: EvalEnvs | None, runner: TrainRunner, cfg: TrainConfig, env_cfg: EnvConfig,
               when: str) -> dict[str, Evaluation]:
-    """Run the fixed-protocol evaluation (and the turn probe) in every configured mode and print it."""
+    """Run the fixed-protocol evaluation (and the turn and stop probes) in every configured mode and print it."""
     if evals is None:
         return {}
     return evaluate_policy(runner.alg.get_policy(), evals, env_cfg, cfg.evaluation, when)
@@ -186,6 +186,8 @@ def _evaluation_report(before: dict[str, Evaluation], after: dict[str, Evaluatio
                         "after": {k: asdict(v) for k, v in a.types.items()}}
         if a.turn:
             report[mode]["turn"] = {"before": before[mode].turn, "after": a.turn}
+        if a.stop:
+            report[mode]["stop"] = {"before": before[mode].stop, "after": a.stop}
     return report
 
 

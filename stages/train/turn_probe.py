@@ -47,7 +47,7 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
     env.velocity_command[:] = held
     env.command[:] = held
     # the reset frames were built before the command was set: rewrite the history the env keeps, too
-    env.policy_history.buf = _with_command(env.policy_history.flat(), held).view_as(env.policy_history.buf)
+    env.policy_history.buf = with_command(env.policy_history.flat(), held).view_as(env.policy_history.buf)
     obs = env.get_observations()
     obs["policy"] = env.policy_history.flat()
     turned = torch.zeros(len(held), device=env.device)
@@ -75,7 +75,7 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
     return out
 
 
-def _with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+def with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
     """The policy history [N, 8*F] with every frame's command slice replaced by ``command`` [N, 3]."""
     frames = flat.reshape(len(flat), pobs.HISTORY, -1).clone()
     frames[..., pobs.SLICES["velocity_command"]] = (command * pobs.SCALES["velocity_command"])[:, None]
