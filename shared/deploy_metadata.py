@@ -37,7 +37,8 @@ def deploy_metadata(actor: str, depth: DepthConfig, env: ParkourEnv) -> dict:
         "gait": {"clock": env.gait_clock, "period_s": env.cfg.gait.period_s,
                  "stance_fraction": env.cfg.gait.stance_fraction}
         | ({"reference_cycle": env.gait_cycle.cpu().tolist(), "reference_speed": env.gait_speed,
-            "reference_clip": env.cfg.gait.reference_clip} if env.gait_cycle is not None else {})
+            "reference_clip": env.cfg.gait.reference_clip, "stand_amplitude": env.cfg.gait.stand_amplitude}
+           if env.gait_cycle is not None else {})
         | ({"turn_cycle": env.turn_cycle.cpu().tolist(), "turn_rate": env.turn_rate,
             "turn_clips": list(env.cfg.gait.turn_clips)} if env.turn_cycle is not None else {}),
         "history_frames": policy_obs.HISTORY, "actor": actor,

@@ -16,10 +16,12 @@ from stages.deploy.runtime.remote import encode_remote
 
 
 def make_bundle(root: Path, kind: str = "stand", depth: bool = False, order: list[str] | None = None,
-                params: dict | None = None, gait_clock: bool = False, gait_reference=None) -> Path:
+                params: dict | None = None, gait_clock: bool = False, gait_reference=None,
+                stand_amplitude: float | None = None) -> Path:
     """Export a test policy and write its bundle (with manifest) under ``root``; the bundle folder."""
     policy = export_policy(root / "src" / "policy.onnx", kind=kind, depth=depth, order=order,
-                           gait_clock=gait_clock or gait_reference is not None, gait_reference=gait_reference)
+                           gait_clock=gait_clock or gait_reference is not None, gait_reference=gait_reference,
+                           stand_amplitude=stand_amplitude)
     out = root / "bundle"
     out.mkdir(parents=True)
     write_bundle(out, policy, None, build(DeployConfig, params or {}, "deploy"), {"git_commit": "test"})

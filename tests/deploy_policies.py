@@ -19,9 +19,10 @@ from shared import g1, policy_obs
 
 
 def g1_metadata(order: list[str] | None = None, gait_clock: bool = False,
-                gait_reference: np.ndarray | None = None) -> dict:
+                gait_reference: np.ndarray | None = None, stand_amplitude: float | None = None) -> dict:
     """train's ``deploy_metadata`` fields, with every joint array in ``order`` (default: SDK order);
-    ``gait_reference`` [40, 29] (policy order, 0.8 s at 0.02 s, 0.5 m/s) makes the action a residual around it."""
+    ``gait_reference`` [40, 29] (policy order, 0.8 s at 0.02 s, 0.5 m/s) makes the action a residual around it,
+    stepping in place at ``stand_amplitude`` (left out: a policy exported before the field)."""
     order = list(order or g1.JOINT_NAMES)
     idx = [g1.JOINT_INDEX[n] for n in order]
     a = g1.ACTUATORS
@@ -31,7 +32,8 @@ def g1_metadata(order: list[str] | None = None, gait_clock: bool = False,
             "policy_obs_layout": [list(x) for x in policy_obs.layout(gait_clock)], "policy_obs_scales": policy_obs.SCALES,
             "gait": {"clock": gait_clock, "period_s": 0.8, "stance_fraction": 0.55}
             | ({"reference_cycle": np.asarray(gait_reference).tolist(), "reference_speed": 0.5,
-                "reference_clip": "test"} if gait_reference is not None else {}),
+                "reference_clip": "test"} if gait_reference is not None else {})
+            | ({"stand_amplitude": stand_amplitude} if stand_amplitude is not None else {}),
             "history_frames": policy_obs.HISTORY, "actor": "test",
             "command_envelope": {"lin_vel_x": [-0.5, 1.0], "lin_vel_y": [-0.3, 0.3], "yaw_rate": [-1.0, 1.0],
                                  "stand_threshold": 0.1}}
@@ -69,7 +71,8 @@ def stand_weights(order: list[str]) -> tuple[np.ndarray, np.ndarray]:
 
 
 def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: list[str] | None = None,
-                  gait_clock: bool = False, gait_reference: np.ndarray | None = None) -> Path:
+                  gait_clock: bool = False, gait_reference: np.ndarray | None = None,
+                  stand_amplitude: float | None = None) -> Path:
     """Write a test policy (dynamic batch, opset 18, train's metadata) to ``path``; with ``gait_clock`` its
     frames carry the gait phase (weighted 0)."""
     order = list(order or g1.JOINT_NAMES)
@@ -90,7 +93,7 @@ def export_policy(path: Path, kind: str = "stand", depth: bool = False, order: l
         torch.onnx.export(model, inputs, str(path), input_names=names, output_names=["actions"], opset_version=18,
                           dynamo=False, dynamic_axes={n: {0: "batch"} for n in [*names, "actions"]}, verbose=False)
     proto = onnx.load(str(path))
-    for k, v in g1_metadata(order, gait_clock, gait_reference).items():
+    for k, v in g1_metadata(order, gait_clock, gait_reference, stand_amplitude).items():
         p = proto.metadata_props.add()
         p.key, p.value = k, json.dumps(v)
     onnx.save(proto, str(path))

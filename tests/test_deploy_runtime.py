@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 import yaml
 from deploy_bundles import lowstate, make_bundle
 
@@ -542,6 +543,37 @@ def test_a_gait_reference_bundle_adds_the_cycle_to_the_target_as_the_env_does(tm
 
     with pytest.raises(PolicyError, match="reference_cycle: expected \\[40, 29\\]"):
         make_bundle(bad, gait_reference=offsets[:30])
+    assert b.stand_amplitude == 0.0  # a policy exported without env.gait.stand_amplitude stands still
+
+
+def test_a_stand_amplitude_bundle_steps_in_place_under_a_stand_command(tmp_path: Path) -> None:
+    """env.gait.stand_amplitude: the amplitude never drops below it, a stand command's included."""
+    k = np.arange(40)[:, None]
+    offsets = 0.2 * np.sin(2 * np.pi * k / 40 + np.linspace(0, 3, 29)[None])
+    root = make_bundle(tmp_path / "step", gait_reference=offsets, stand_amplitude=0.4)
+    doc = yaml.safe_load((root / "bundle.yaml").read_text())
+    assert doc["observation"]["gait_clock"]["reference"]["stand_amplitude"] == 0.4
+    c = controller(root, max_target_step=10.0)
+    assert c.bundle.stand_amplitude == 0.4
+    t = _run_to(c, Mode.POLICY)
+    for i, (cmd, amp) in enumerate(((np.zeros(3), 0.4), (np.array([0.05, 0.0, 0.0]), 0.4),
+                                    (np.array([0.1, 0.0, 0.0]), 0.4), (np.array([0.4, 0.0, 0.0]), 0.8))):
+        t += 0.02
+        c.on_lowstate(lowstate(DEFAULT), t)
+        c.command = cmd
+        c.tick(t)
+        want = c.bundle.default_pos + c.bundle.action_scale * c.last_action + amp * offsets[c.obs.steps % 40]
+        np.testing.assert_allclose(c.target, want, atol=1e-6, err_msg=str(i))
+    # the same floor in the env's amplitude (shared/sim/gait.py), which the runtime mirrors
+    from shared.sim import gait
+
+    cmds = torch.tensor([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.1, 0.0, 0.0], [0.4, 0.0, 0.0]])
+    assert torch.allclose(gait.amplitude(cmds, 0.5, 0.1, None, 0.4), torch.tensor([0.4, 0.4, 0.4, 0.8]))
+    # a bundle whose amplitude lies outside [0, 1] is refused naming the field
+    doc["observation"]["gait_clock"]["reference"]["stand_amplitude"] = 1.5
+    (root / "bundle.yaml").write_text(yaml.safe_dump(doc))
+    with pytest.raises(BundleError, match="reference.stand_amplitude: must be in \\[0, 1\\], got 1.5"):
+        load_bundle(root, verify=False)
 
 
 def test_a_policy_with_a_turn_cycle_is_refused_naming_the_field() -> None:

@@ -867,6 +867,16 @@ def test_reference_cycle_moves_the_pd_target_by_the_clock(tmp_path) -> None:
         build(EnvConfig, {"gait": {"reference_clip": "walk_test"}})
     with pytest.raises(ConfigError, match="period_s.*whole number"):
         build(EnvConfig, {"gait": {"clock": True, "reference_clip": "walk_test", "period_s": 0.81}})
+    # stand_amplitude: under a stand command the target steps in place on the cycle at that amplitude
+    stand = make_env(2, depth={"enabled": False}, gait=resolved | {"stand_amplitude": 0.3},
+                     commands={"standing_fraction": 1.0})
+    assert (stand.command == 0).all()
+    for k in range(1, 4):
+        stand.step(torch.zeros(2, 29))
+        want = stand.default_joint_pos + 0.3 * stand.gait_cycle[k % 25]
+        assert torch.allclose(stand.targets, want, atol=1e-5), k
+    with pytest.raises(ConfigError, match="gait.stand_amplitude: must be in \\[0, 1\\]"):
+        build(EnvConfig, {"gait": {"stand_amplitude": -0.1}})
 
 
 def test_heading_rate_is_the_net_turn_over_the_window_and_restarts_at_reset(tmp_path, monkeypatch) -> None:

@@ -163,7 +163,7 @@ def test_augment_stacks_originals_then_mirrors() -> None:
 # ------------------------------------------------------------------ the turn probe (stages/train/turn_probe.py)
 def test_turn_probe_holds_each_command_and_measures_heading() -> None:
     from stages.train.evaluate import yaw_following
-    from stages.train.turn_probe import with_command, probe
+    from stages.train.turn_probe import probe, with_command
 
     class Hold(torch.nn.Module):
         """Zero residual actions (the default pose under PD) that also record the commands they see."""
@@ -240,3 +240,7 @@ def test_stop_probe_walks_then_stops_by_each_schedule() -> None:
     # the default pose under PD stands the 0.6 s: every env alive, no fall to time
     assert all(r["alive_at_stop"] == 1 and r["alive_at_end"] == 1 and r["median_fall_after_stop_s"] is None
                for r in recs), recs
+    # drift: without a reference cycle the command moves nothing, so the three sway alike (the default pose
+    # rocks a few cm under PD) and none walks off
+    drift = [r["drift_m"] for r in recs]
+    assert 0 < drift[0] < 0.15 and max(drift) - min(drift) < 1e-3, drift

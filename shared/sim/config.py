@@ -540,6 +540,10 @@ class GaitConfig:
     motions.parquet. Takes precedence over ``motions``."""
     cycle_speed: float | None = None
     """The resolved cycle's forward speed (m/s), with ``cycle_offsets``."""
+    stand_amplitude: float = 0.0
+    """The reference's least amplitude, a stand command's included: 0 stands on the default pose; > 0 steps
+    in place on the cycle (as unitree_rl_gym's G1 keeps stepping at a zero command), so a stop does not
+    drop a walking policy's reference at once (``python -m stages.train.stop_probe``)."""
     turn_clips: list[str] | None = None
     """Two motions.parquet clips, [turning left, turning right] (e.g. ``walk_turn_left_0.5``,
     ``walk_turn_right_0.5``): half their cycles' difference is added to the target x yaw command / their
@@ -555,6 +559,7 @@ class GaitConfig:
         steps = self.period_s / 0.02
         require(self.reference_clip is None or abs(steps - round(steps)) < 1e-6, "period_s",
                 f"a reference cycle needs a whole number of 0.02 s control steps, got {self.period_s}")
+        require(0.0 <= self.stand_amplitude <= 1.0, "stand_amplitude", f"must be in [0, 1], got {self.stand_amplitude}")
         if self.turn_clips is not None:
             require(len(self.turn_clips) == 2, "turn_clips", f"expected [left clip, right clip], got {self.turn_clips}")
         # the resolved cycles train_cfg.json records: the walking cycle and the turn cycle, checked alike

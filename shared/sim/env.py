@@ -367,7 +367,8 @@ class ParkourEnv(VecEnv):
         target = self.default_joint_pos - self.joint_offsets + a * self.action_scale
         if self.gait_cycle is not None:  # the action is a residual around the reference cycle's next frame
             k = (self.episode_length_buf + 1) % len(self.gait_cycle)
-            amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold, self.turn_rate)
+            amp = gait.amplitude(self.command, self.gait_speed, cfg.commands.stand_threshold, self.turn_rate,
+                                 cfg.gait.stand_amplitude)
             target = target + amp[:, None] * self.gait_cycle[k]
             if self.turn_cycle is not None:
                 turn = gait.turn_amplitude(self.command, self.turn_rate, cfg.commands.stand_threshold)

@@ -102,12 +102,14 @@ def turn_amplitude(command: torch.Tensor, rate: float, stand_threshold: float) -
 
 
 def amplitude(command: torch.Tensor, reference_speed: float, stand_threshold: float,
-              turn_rate: float | None = None) -> torch.Tensor:
+              turn_rate: float | None = None, stand_amplitude: float = 0.0) -> torch.Tensor:
     """[N] gait amplitude from the command [N, 3]: its xy speed / the clip's speed, capped at 1; 0 when the
-    whole command is below the stand threshold (the robot side computes the same, stages/deploy/runtime).
-    With a turn cycle (``turn_rate``) a turn steps too: the larger of that and |yaw rate| / turn_rate."""
+    whole command is below the stand threshold; never below ``stand_amplitude`` (stepping in place) (the
+    robot side computes the same, stages/deploy/runtime). With a turn cycle (``turn_rate``) a turn steps
+    too: the larger of that and |yaw rate| / turn_rate."""
     speed = command[:, :2].norm(dim=-1)
     a = (speed / max(reference_speed, 1e-6)).clamp(0.0, 1.0)
     if turn_rate is not None:
         a = torch.maximum(a, (command[:, 2].abs() / turn_rate).clamp(max=1.0))
-    return torch.where(command.norm(dim=-1) > stand_threshold, a, torch.zeros_like(a))
+    a = torch.where(command.norm(dim=-1) > stand_threshold, a, torch.zeros_like(a))
+    return a.clamp(min=stand_amplitude)

@@ -136,8 +136,11 @@ def gait_clock(meta: dict, terms: list[dict]) -> dict:
             "clip": str(gait.get("reference_clip", "")), "speed": float(gait["reference_speed"]),
             "target": "default_pos + amplitude x offsets[step mod K] + action_scale x action, step = the frame "
                       "the target is for (steps since start + 1)",
-            "amplitude": "clip(|command vx, vy| / speed, 0, 1); 0 when |command| <= stand_threshold",
+            "amplitude": "max(clip(|command vx, vy| / speed, 0, 1), stand_amplitude); stand_amplitude when "
+                         "|command| <= stand_threshold",
             "stand_threshold": _stand_threshold(meta),
+            # a policy exported before the field stood on the default pose under a stand command
+            "stand_amplitude": float(gait.get("stand_amplitude", 0.0)),
             "offsets": [[float(x) for x in row] for row in cycle]}
     return {"gait_clock": out}
 

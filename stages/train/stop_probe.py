@@ -49,7 +49,8 @@ def probe(actor: torch.nn.Module, env_cfg: EnvConfig | dict, envs_per_schedule: 
           walk_s: float = WALK_S, stand_s: float = STAND_S, ramp_s: float = 1.0, seed: int = 5,
           stochastic: bool = False) -> list[dict]:
     """One record per schedule (``SCHEDULES`` order): its timing, the envs alive at ``walk_s`` and at the end,
-    and the median seconds from the stop to a fall among those that fell after it."""
+    the median seconds from the stop to a fall among those that fell after it, and the mean distance (m)
+    the standing ones moved from the stop (a policy that steps in place drifts a little)."""
     env_cfg = env_cfg if isinstance(env_cfg, dict) else to_dict(env_cfg)
     steps = max(1, round((walk_s + stand_s) / CONTROL_DT))
     stop_step = round(walk_s / CONTROL_DT)
@@ -73,6 +74,11 @@ def probe(actor: torch.nn.Module, env_cfg: EnvConfig | dict, envs_per_schedule: 
     alive = torch.ones(n, dtype=torch.bool, device=env.device)
     fell_at = torch.full((n,), float("nan"))
     alive_at_stop = alive.clone()
+
+    def base_xy() -> torch.Tensor:
+        return env.backend.state("qpos")[:, :2].float().clone()
+
+    stop_xy = base_xy()
     dev = torch.device(env.device)
     with torch.inference_mode(), torch.random.fork_rng(devices=[dev] if dev.type != "cpu" else [],
                                                        device_type=dev.type):
@@ -87,15 +93,19 @@ def probe(actor: torch.nn.Module, env_cfg: EnvConfig | dict, envs_per_schedule: 
             alive &= ~dones.bool()
             if k + 1 == stop_step:
                 alive_at_stop = alive.clone()
+                stop_xy = base_xy()
+    drift = (base_xy() - stop_xy).norm(dim=-1).cpu()  # [N] m from the stop to the end
     env.close()
     out = []
     for i, name in enumerate(SCHEDULES):
         sl = slice(i * envs_per_schedule, (i + 1) * envs_per_schedule)
+        standing = alive[sl].cpu()
         after = fell_at[sl][alive_at_stop[sl].cpu() & ~torch.isnan(fell_at[sl])] - walk_s
         out.append({"schedule": name, "envs": envs_per_schedule, "walk_s": walk_s, "stand_s": stand_s,
                     "alive_at_stop": int(alive_at_stop[sl].sum()),
                     "alive_at_end": int(alive[sl].sum()),
-                    "median_fall_after_stop_s": float(after.median()) if len(after) else None})
+                    "median_fall_after_stop_s": float(after.median()) if len(after) else None,
+                    "drift_m": float(drift[sl][standing].mean()) if standing.any() else None})
     return out
 
 

@@ -77,7 +77,9 @@ class Bundle:
     gait_speed: float = 0.0
     """The reference cycle's speed (m/s): amplitude 1 at this commanded speed."""
     stand_threshold: float = 0.0
-    """Commands at or below this norm get amplitude 0 (the reference's stand threshold)."""
+    """Commands at or below this norm get amplitude ``stand_amplitude`` (the reference's stand threshold)."""
+    stand_amplitude: float = 0.0
+    """The reference's least amplitude (0 stands on the default pose, > 0 steps in place)."""
 
     @property
     def obs_dim(self) -> int:
@@ -128,21 +130,24 @@ def parse_joints(entries: list) -> tuple[tuple[str, ...], np.ndarray, dict[str, 
     return tuple(names), np.array(index), {k: np.array(v) for k, v in cols.items()}
 
 
-def _gait_reference(doc: dict, joints: int, period: float) -> tuple[np.ndarray, float, float]:
-    """(offsets [K, J], speed, stand threshold) of ``observation.gait_clock.reference``, checked."""
+def _gait_reference(doc: dict, joints: int, period: float) -> tuple[np.ndarray, float, float, float]:
+    """(offsets [K, J], speed, stand threshold, stand amplitude) of ``observation.gait_clock.reference``, checked."""
     where = "observation.gait_clock.reference"
     ref = _get(doc, where, dict)
     try:
         offsets = np.asarray(ref["offsets"], dtype=float)
         speed, stand = float(ref["speed"]), float(ref["stand_threshold"])
+        floor = float(ref.get("stand_amplitude", 0.0))  # bundles written before the field stood still
     except (KeyError, TypeError, ValueError) as exc:
         raise BundleError(f"{BUNDLE_YAML}: {where}: expected offsets, speed, stand_threshold ({exc})") from None
+    if not (math.isfinite(floor) and 0.0 <= floor <= 1.0):
+        raise BundleError(f"{BUNDLE_YAML}: {where}.stand_amplitude: must be in [0, 1], got {floor}")
     steps = period / float(_get(doc, "control.dt", (int, float)))
     if offsets.ndim != 2 or offsets.shape[1] != joints or abs(offsets.shape[0] - steps) > 1e-6:
         raise BundleError(f"{BUNDLE_YAML}: {where}.offsets: expected [{steps:g}, {joints}], got {list(offsets.shape)}")
     if not (np.isfinite(offsets).all() and math.isfinite(speed) and speed > 0 and math.isfinite(stand)):
         raise BundleError(f"{BUNDLE_YAML}: {where}: offsets and stand_threshold must be finite and speed > 0")
-    return offsets, speed, stand
+    return offsets, speed, stand, floor
 
 
 def load_bundle(root: str | Path, verify: bool = True) -> Bundle:
@@ -184,14 +189,14 @@ def load_bundle(root: str | Path, verify: bool = True) -> Bundle:
                               float(b["sigma"]), float(d["near"]), float(d["far"]), int(d["update_every"]))
         except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(f"{BUNDLE_YAML}: depth: {exc}") from None
-    gait_period, gait_offsets, gait_speed, stand_threshold = None, None, 0.0, 0.0
+    gait_period, gait_offsets, gait_speed, stand_threshold, stand_amplitude = None, None, 0.0, 0.0, 0.0
     if "gait_clock" in _get(doc, "observation", dict):
         gait_period = _finite(float(_get(doc, "observation.gait_clock.period_s", (int, float))),
                               "observation.gait_clock.period_s")
         if gait_period <= 0:
             raise BundleError(f"{BUNDLE_YAML}: observation.gait_clock.period_s: must be > 0, got {gait_period}")
         if "reference" in doc["observation"]["gait_clock"]:
-            gait_offsets, gait_speed, stand_threshold = _gait_reference(doc, len(names), gait_period)
+            gait_offsets, gait_speed, stand_threshold, stand_amplitude = _gait_reference(doc, len(names), gait_period)
     policy = root / _get(doc, "policy.file", str)
     if not policy.is_file():
         raise BundleError(f"{policy}: missing")
@@ -206,4 +211,5 @@ def load_bundle(root: str | Path, verify: bool = True) -> Bundle:
         obs_terms=tuple(terms), history=int(_get(doc, "observation.history.frames", int)),
         command_low=low, command_high=high, control_dt=float(_get(doc, "control.dt", (int, float))),
         depth=depth, policy_path=policy, input_names=tuple(_get(doc, "policy.inputs", dict)), sim2sim=sim2sim,
-        gait_period=gait_period, gait_offsets=gait_offsets, gait_speed=gait_speed, stand_threshold=stand_threshold)
+        gait_period=gait_period, gait_offsets=gait_offsets, gait_speed=gait_speed, stand_threshold=stand_threshold,
+        stand_amplitude=stand_amplitude)

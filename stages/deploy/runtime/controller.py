@@ -186,6 +186,7 @@ class Controller:
         if b.gait_offsets is not None:  # a residual around the reference cycle's next frame, as the env's target
             speed = float(np.hypot(command[0], command[1]))
             amp = min(speed / b.gait_speed, 1.0) if float(np.linalg.norm(command)) > b.stand_threshold else 0.0
+            amp = max(amp, b.stand_amplitude)
             target = target + amp * b.gait_offsets[self.obs.steps % len(b.gait_offsets)]
         self.target = self.safety.limit_rate(target, self.target)
 
