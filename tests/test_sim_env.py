@@ -274,13 +274,14 @@ def test_sign_of_every_reward_term() -> None:
         "joint_acc": (_state(joint_acc=torch.full((n, 29), 100.0)), extra),
         "undesired_contacts": (_state(contact_force=torch.full((n, 31), 50.0)), extra),
         "stand_still": (_state(joint_pos_rel=torch.full((n, 29), 0.2), moving=torch.zeros(n, dtype=torch.bool)), extra),
+        "stand_drift": (_state(base_lin_vel=rows(0.3, 0.4, 0), moving=torch.zeros(n, dtype=torch.bool)), extra),
         "joint_deviation_hip": (_state(joint_pos_rel=dev(HIP_DEVIATION_JOINTS)), extra),
         "joint_deviation_waist": (_state(joint_pos_rel=dev(WAIST_JOINTS)), extra),
         "joint_deviation_arms": (_state(joint_pos_rel=dev(ARM_JOINTS)), extra),
     }
     cfg = RewardConfig(alive=1.0, velocity_progress=1.0, feet_clearance=1.0, gait_contact=1.0, gait_clearance=1.0,
                        feet_swing_height=-1.0, track_heading_rate=1.0, goal_heading=1.0,
-                       goal_velocity=1.0)  # off by default; signs still tested
+                       goal_velocity=1.0, stand_drift=-1.0)  # off by default; signs still tested
     positive = {"track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "goal_heading",
                 "goal_velocity", "alive", "feet_air_time", "feet_clearance",
                 "gait_contact", "gait_clearance"}
@@ -293,6 +294,10 @@ def test_sign_of_every_reward_term() -> None:
         if name not in positive:  # and the quiet state gives nothing for penalties
             _, quiet = rewards.compute(_state(), cfg, extra, 0.02)
             assert torch.all(quiet[name] == 0), name
+    # stand_drift: the base speed under a stand command only
+    walking = _state(base_lin_vel=rows(0.3, 0.4, 0))
+    assert torch.allclose(rewards.stand_drift(walking.base_lin_vel[:, :2], ~walking.moving), torch.full((n,), 0.5))
+    assert (rewards.stand_drift(walking.base_lin_vel[:, :2], walking.moving) == 0).all()
     # the deviation terms read only their own joints
     hip_only = _state(joint_pos_rel=dev(HIP_DEVIATION_JOINTS))
     _, parts = rewards.compute(hip_only, cfg, extra, 0.02)

@@ -219,6 +219,10 @@ class RewardConfig:
     """Number of non-foot bodies touching the terrain."""
     stand_still: float = -0.3
     """|q - q_default|_1 while the command is below the stand threshold."""
+    stand_drift: float = 0.0
+    """|v_xy| of the base while the command is below the stand threshold: a robot told to stop that steps
+    in place (``env.gait.stand_amplitude``) should not walk on; the exp tracking kernel pays 0.44 of its
+    weight even at 0.45 m/s."""
     joint_deviation_hip: float = -0.1
     """|q - q_default|_1 of the hip yaw and roll joints."""
     joint_deviation_waist: float = -0.1
@@ -256,7 +260,7 @@ class RewardConfig:
             "track_lin_vel", "velocity_progress", "track_ang_vel", "track_heading_rate", "goal_heading", "goal_velocity", "alive", "termination", "feet_air_time", "feet_clearance",
             "gait_contact", "gait_clearance", "feet_swing_height", "feet_slide",
             "flat_orientation", "lin_vel_z", "ang_vel_xy", "base_height", "action_rate", "joint_limits", "torques",
-            "joint_acc", "undesired_contacts", "stand_still", "joint_deviation_hip", "joint_deviation_waist",
+            "joint_acc", "undesired_contacts", "stand_still", "stand_drift", "joint_deviation_hip", "joint_deviation_waist",
             "joint_deviation_arms")}
 
 

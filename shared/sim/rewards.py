@@ -173,6 +173,11 @@ def stand_still(q_rel: torch.Tensor, moving: torch.Tensor) -> torch.Tensor:
     return q_rel.abs().sum(-1) * (~moving).float()
 
 
+def stand_drift(base_lin_vel_xy: torch.Tensor, moving: torch.Tensor) -> torch.Tensor:
+    """|v_xy| of the base while the command is below the stand threshold."""
+    return base_lin_vel_xy.norm(dim=-1) * (~moving).float()
+
+
 RewardTerm = Callable[[MdpState, RewardConfig, dict], torch.Tensor]
 
 TERMS: dict[str, RewardTerm] = {
@@ -204,6 +209,7 @@ TERMS: dict[str, RewardTerm] = {
     "undesired_contacts": lambda s, c, x: undesired_contacts(s.contact_force[:, x["undesired_bodies"]],
                                                              x["contact_threshold"]),
     "stand_still": lambda s, c, x: stand_still(s.joint_pos_rel, s.moving),
+    "stand_drift": lambda s, c, x: stand_drift(s.base_lin_vel[:, :2], s.moving),
     "joint_deviation_hip": lambda s, c, x: joint_deviation(s.joint_pos_rel, HIP_DEVIATION_JOINTS),
     "joint_deviation_waist": lambda s, c, x: joint_deviation(s.joint_pos_rel, WAIST_JOINTS),
     "joint_deviation_arms": lambda s, c, x: joint_deviation(s.joint_pos_rel, ARM_JOINTS),
