@@ -142,3 +142,25 @@ def test_robot_only_venv_runs_the_runtime_against_the_bridge(tmp_path: Path, rep
     assert p.returncode == 0, p.stdout[-3000:] + p.stderr[-3000:]
     gate = json.loads((repo / "artifacts" / "deploy" / "bundle" / "sim2sim.json").read_text())
     assert gate["passed"] and gate["runs"][0]["runtime"]["policy_steps"] >= 75
+
+
+def test_gate_fails_a_policy_that_walks_on_under_the_zero_command() -> None:
+    """gate.max_stand_travel_m: falls catch nothing of a robot that steps in place and walks off."""
+    from shared.config import ConfigError, build
+    from stages.deploy.config import GateConfig
+    from stages.deploy.gate import _judge
+
+    cfg = GateConfig(policy_s=2.0)
+    rt = {"trips": [], "policy_steps": 100, "late_steps": 0, "transitions": []}
+
+    def bridge(travel: float) -> dict:
+        return {"fell": False, "bad_crc": 0, "bad_mode_machine": 0, "travel_m": travel}
+
+    assert _judge(bridge(0.3), rt, 0, 0, {}, cfg) is None
+    reason = _judge(bridge(3.04), rt, 0, 0, {}, cfg)
+    assert reason == ("robot walked on under the zero command: the pelvis ended 3.04 m from where the policy "
+                      "took it (gate.max_stand_travel_m 2.0)")
+    assert _judge(bridge(3.04), rt, 0, 0, {}, GateConfig(policy_s=2.0, command=(0.5, 0.0, 0.0))) is None  # a walk
+    assert _judge(bridge(3.04), rt, 0, 0, {}, GateConfig(policy_s=2.0, max_stand_travel_m=None)) is None
+    with pytest.raises(ConfigError, match="max_stand_travel_m: must be > 0"):
+        build(GateConfig, {"max_stand_travel_m": 0.0})

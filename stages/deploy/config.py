@@ -59,6 +59,10 @@ class GateConfig:
     """Interpreter of the runtime (e.g. a venv with only '.[robot]'); None = this one."""
     timeout_s: float = 180.0
     """A run that takes longer than this (wall clock) fails."""
+    max_stand_travel_m: float | None = 2.0
+    """Under the zero command, the gate fails when the pelvis ends farther than this (m) from where the policy
+    took it: a policy that steps in place (``env.gait.stand_amplitude``) may walk on when told to stop,
+    which falls catch nothing of; None skips the check."""
 
     def __post_init__(self) -> None:
         require(self.policy_s > 0, "policy_s", f"must be > 0, got {self.policy_s}")
@@ -69,6 +73,8 @@ class GateConfig:
         require(0 <= self.max_late_fraction < 1, "max_late_fraction", "must be in [0, 1)")
         require(0 < self.min_policy_fraction <= 1, "min_policy_fraction", "must be in (0, 1]")
         require(self.timeout_s > self.policy_s, "timeout_s", "must exceed policy_s")
+        require(self.max_stand_travel_m is None or self.max_stand_travel_m > 0, "max_stand_travel_m",
+                f"must be > 0 or null, got {self.max_stand_travel_m}")
 
 
 @dataclass

@@ -3,7 +3,8 @@
 Both processes talk over loopback DDS on a domain of their own; the bridge's remote script runs the
 runtime through zero torque, ramp, stand, policy (``policy_s``) and stop. A run fails, naming why, if
 the robot fell while the policy had it, the runtime tripped a safety check, missed its deadlines,
-never reached the policy, had its LowCmd rejected (CRC, mode_machine) or a process failed.
+never reached the policy, had its LowCmd rejected (CRC, mode_machine), a process failed, or, under the
+zero command, the robot walked off (``max_stand_travel_m``).
 """
 
 from __future__ import annotations
@@ -119,4 +120,7 @@ def _judge(br: dict | None, rt: dict | None, bridge_rc: int, runtime_rc: int, er
     if rt["late_steps"] > cfg.max_late_fraction * rt["policy_steps"]:
         return (f"policy missed deadlines: {rt['late_steps']} of {rt['policy_steps']} steps later than "
                 f"{cfg.deadline_ms} ms (max share {cfg.max_late_fraction})")
+    if cfg.max_stand_travel_m is not None and not any(cfg.command) and br["travel_m"] > cfg.max_stand_travel_m:
+        return (f"robot walked on under the zero command: the pelvis ended {br['travel_m']:.2f} m from where the "
+                f"policy took it (gate.max_stand_travel_m {cfg.max_stand_travel_m})")
     return None
