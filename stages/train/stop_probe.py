@@ -20,12 +20,11 @@ import click
 import torch
 
 from shared.config import to_dict
-from shared.evaluation.policies import find_train_cfg, load_checkpoint_actor, load_train_cfg
 from shared.g1.description import CONTROL_DT
 from shared.sim import EnvConfig, ParkourEnv
 from shared.sim.config import CommandConfig
 from stages.train.evaluate import FLAT_TERRAIN, eval_env_config
-from stages.train.turn_probe import with_command
+from stages.train.turn_probe import hold_command, probe_actor
 
 WALK_S, STAND_S = 4.0, 8.0
 """Default seconds of walking before the stop and of standing after it."""
@@ -65,12 +64,7 @@ def probe(actor: torch.nn.Module, env_cfg: EnvConfig | dict, envs_per_schedule: 
         vx = torch.tensor([forward_command(s, t, speed, walk_s, ramp_s) for s in schedule], device=env.device)
         return torch.stack([vx, torch.zeros_like(vx), torch.zeros_like(vx)], dim=-1)
 
-    env.velocity_mode[:] = True
-    env.velocity_command[:] = command(0.0)
-    env.command[:] = command(0.0)
-    env.policy_history.buf = with_command(env.policy_history.flat(), env.command).view_as(env.policy_history.buf)
-    obs = env.get_observations()
-    obs["policy"] = env.policy_history.flat()
+    obs = hold_command(env, command(0.0))
     alive = torch.ones(n, dtype=torch.bool, device=env.device)
     fell_at = torch.full((n,), float("nan"))
     alive_at_stop = alive.clone()
@@ -118,12 +112,7 @@ def probe(actor: torch.nn.Module, env_cfg: EnvConfig | dict, envs_per_schedule: 
 @click.option("--ramp-s", default=1.0, show_default=True, help="Length of the ramp schedule's slow-down (s).")
 def main(checkpoint: Path, envs: int, speed: float, walk_s: float, stand_s: float, ramp_s: float) -> None:
     """Print, per schedule and action, the envs of a train checkpoint still standing after the stop."""
-    train_cfg = load_train_cfg(find_train_cfg(checkpoint))
-    env_cfg = train_cfg["stage"]["env"]
-    probe_env = ParkourEnv(eval_env_config(env_cfg, 1, 1, (speed, speed), 0, FLAT_TERRAIN))
-    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(),
-                                  probe_env.num_actions).eval()
-    probe_env.close()
+    actor, env_cfg = probe_actor(checkpoint)
     for mode, stochastic in (("mean", False), ("sampled", True)):
         for rec in probe(actor, env_cfg, envs, speed, walk_s, stand_s, ramp_s, stochastic=stochastic):
             print(json.dumps({"action": mode} | rec))

@@ -43,13 +43,7 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
     env = ParkourEnv(eval_env_config(env_cfg, len(commands) * envs_per_command, steps, (0.5, 0.5), seed, FLAT_TERRAIN))
     held = torch.tensor([c for c in commands for _ in range(envs_per_command)], dtype=torch.float32,
                         device=env.device)
-    env.velocity_mode[:] = True
-    env.velocity_command[:] = held
-    env.command[:] = held
-    # the reset frames were built before the command was set: rewrite the history the env keeps, too
-    env.policy_history.buf = with_command(env.policy_history.flat(), held).view_as(env.policy_history.buf)
-    obs = env.get_observations()
-    obs["policy"] = env.policy_history.flat()
+    obs = hold_command(env, held)
     turned = torch.zeros(len(held), device=env.device)
     alive = torch.ones(len(held), dtype=torch.bool, device=env.device)
     prev = yaw_of(env.backend.state("qpos")[:, 3:7].float())
@@ -75,6 +69,29 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
     return out
 
 
+def hold_command(env: ParkourEnv, command: torch.Tensor):
+    """Put every env of a fresh ``env`` in velocity mode under ``command`` [N, 3]; the observations to act on."""
+    env.velocity_mode[:] = True
+    env.velocity_command[:] = command
+    env.command[:] = command
+    # the reset frames were built before the command was set: rewrite the history the env keeps, too
+    env.policy_history.buf = with_command(env.policy_history.flat(), command).view_as(env.policy_history.buf)
+    obs = env.get_observations()
+    obs["policy"] = env.policy_history.flat()
+    return obs
+
+
+def probe_actor(checkpoint: Path) -> tuple[torch.nn.Module, dict]:
+    """(actor in eval mode, the run's env config) of a train checkpoint (train_cfg.json one folder up)."""
+    train_cfg = load_train_cfg(find_train_cfg(checkpoint))
+    env_cfg = train_cfg["stage"]["env"]  # the probes replace its terrain by the flat grid
+    probe_env = ParkourEnv(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN))
+    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(),
+                                  probe_env.num_actions).eval()
+    probe_env.close()
+    return actor, env_cfg
+
+
 def with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
     """The policy history [N, 8*F] with every frame's command slice replaced by ``command`` [N, 3]."""
     frames = flat.reshape(len(flat), pobs.HISTORY, -1).clone()
@@ -88,12 +105,7 @@ def with_command(flat: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
 @click.option("--seconds", default=10.0, show_default=True, help="How long each command is held.")
 def main(checkpoint: Path, envs: int, seconds: float) -> None:
     """Print the net heading rate of a train checkpoint (train_cfg.json one folder up) per command."""
-    train_cfg = load_train_cfg(find_train_cfg(checkpoint))
-    env_cfg = train_cfg["stage"]["env"]  # its terrain is replaced by the flat grid
-    probe_env = ParkourEnv(eval_env_config(env_cfg, 1, 1, (0.5, 0.5), 0, FLAT_TERRAIN))
-    actor = load_checkpoint_actor(checkpoint, train_cfg, probe_env.get_observations(),
-                                  probe_env.num_actions).eval()
-    probe_env.close()
+    actor, env_cfg = probe_actor(checkpoint)
     for mode, stochastic in (("mean", False), ("sampled", True)):
         recs = probe(actor, env_cfg, envs_per_command=envs, seconds=seconds, stochastic=stochastic)
         for name, rec in zip(COMMANDS, recs, strict=True):
