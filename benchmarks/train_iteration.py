@@ -23,7 +23,7 @@ count and threads, given the env's state, 4 physics steps per call, measured bet
 repeats (not the best: this machine is shared).
 
 Writes artifacts/bench/train_iteration.json.
-Usage: python benchmarks/train_iteration.py [--repeats 5] [--set env.num_envs=384 ...]
+Usage: python benchmarks/train_iteration.py [--instance teacher] [--repeats 5] [--set env.num_envs=384 ...]
 """
 
 from __future__ import annotations
@@ -186,6 +186,7 @@ def split(t: dict[str, float], wall: float) -> dict[str, float]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--profile", default="cpu")
+    ap.add_argument("--instance", default="parkourformer", help="train instance of pipeline.yaml's matrix, e.g. teacher")
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--set", dest="sets", action="append", default=[], help="train config override key=value")
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/train_iteration.json")
@@ -196,7 +197,8 @@ def main() -> None:
     from stages.train.stage import build_env, select_tiles
 
     spec = load(ROOT / "pipeline.yaml")
-    base = to_dict(spec.resolve_params(args.profile, names=["train@parkourformer"])["train@parkourformer"])
+    name = f"train@{args.instance}"
+    base = to_dict(spec.resolve_params(args.profile, names=[name])[name])
     cfg = build(TrainConfig, deep_merge(base, parse_sets(args.sets)), "train")
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)

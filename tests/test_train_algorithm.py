@@ -690,9 +690,63 @@ def test_update_calls_the_iteration_hook_with_the_iteration_of_the_next_rollout(
     alg = JointPPO.construct_algorithm(make_obs(0), ENV, runner_cfg("shared.models.baselines:MLPActor", motion_file),
                                        "cpu")
     seen: list[int] = []
-    alg.iteration_hook = seen.append
+    alg.iteration_hooks.append(seen.append)
     alg.num_updates = 7  # as a resume at iteration 7 sets it
     for _ in range(2):
         rollout(alg)
         alg.update()
     assert seen == [8, 9]
+
+
+def test_noise_cap_projects_the_std_under_a_schedule_and_keeps_it_learnable(motion_file):
+    from stages.train.config import TrainConfig
+    from stages.train.noise_cap import NoiseCap
+
+    torch.manual_seed(0)
+    cfg = runner_cfg("shared.models.baselines:MLPActor", motion_file)
+    cfg["actor"]["distribution_cfg"] = {"class_name": "GaussianDistribution", "init_std": 0.5, "std_type": "scalar",
+                                        "std_range": (1e-6, 0.5)}
+    alg = JointPPO.construct_algorithm(make_obs(0), ENV, cfg, "cpu")
+    dist = alg.actor.distribution
+    # rsl-rl's clamp alone: a std parameter above the bound gets no gradient, so it can never come down
+    with torch.no_grad():
+        dist.std_param.fill_(0.52)
+    alg.actor(make_obs(1), stochastic_output=True)
+    dist.std_param.grad = None
+    alg.actor.get_output_log_prob(torch.zeros(NUM_ENVS, 29)).sum().backward()
+    assert float(dist.std_param.grad.abs().max()) == 0.0
+
+    cap = NoiseCap(dist, 0.5, ((8, 0.5), (10, 0.3)))
+    assert [cap.bound(i) for i in (0, 8, 9, 10, 50)] == pytest.approx([0.5, 0.5, 0.4, 0.3, 0.3])
+    assert NoiseCap(dist, 0.35, ((8, 0.5), (10, 0.3))).bound(8) == pytest.approx(0.35)
+    cap(7)  # as the stage calls it before the first rollout of a resume at 7
+    assert torch.all(dist.std_param == 0.5)
+    alg.actor(make_obs(1), stochastic_output=True)
+    dist.std_param.grad = None
+    alg.actor.get_output_log_prob(torch.zeros(NUM_ENVS, 29)).sum().backward()
+    assert float(dist.std_param.grad.abs().min()) > 0.0  # learnable again at the bound
+    dist.std_param.grad = None
+
+    alg.iteration_hooks.append(cap)
+    alg.num_updates = 7
+    for it in (8, 9, 10):
+        rollout(alg, seed=it)
+        alg.update()
+        assert alg.num_updates == it
+        assert dist.std_range[1] == pytest.approx(cap.bound(it))
+        assert float(dist.std_param.detach().max()) <= cap.bound(it) + 1e-7
+    with torch.no_grad():
+        dist.std_param[0] = 0.1  # below the bound: kept
+    cap(11)
+    assert float(dist.std_param.detach()[0]) == pytest.approx(0.1) and float(dist.std_param.detach()[1:].max()) <= 0.3 + 1e-7
+
+    with pytest.raises(ValueError, match="neither max_std nor a schedule"):
+        NoiseCap(dist, None, None)
+    with pytest.raises(ConfigError, match="noise_std_schedule: iterations must be whole, >= 0 and non-decreasing"):
+        build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5], [400, 0.3]]}}, "train")
+    with pytest.raises(ConfigError, match="noise_std_schedule: every std must be > 0"):
+        build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5], [900, 0.0]]}}, "train")
+    with pytest.raises(ConfigError, match=r"noise_std_schedule: expected tuple\[tuple\[int, float\]"):
+        build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5, 1.0]]}}, "train")
+    assert build(TrainConfig, {"model": {"noise_std_schedule": [[400, 0.5], [900, 0.25]]}},
+                 "train").model.noise_std_schedule == ((400, 0.5), (900, 0.25))

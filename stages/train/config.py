@@ -97,15 +97,28 @@ class ModelConfig:
     init_noise_std: float = 1.0
     """Initial action std of the Gaussian policy."""
     max_noise_std: float | None = None
-    """Upper clamp of the action std (rsl-rl's ``GaussianDistribution.std_range``), or none. A resumed
-    policy acts with at most this noise; a joint whose learned std is above it stays at the cap (the
-    clamp passes no gradient there)."""
+    """Upper bound of the action std, or none: rsl-rl's ``GaussianDistribution.std_range``, with the std
+    parameter projected under it after every update (``stages/train/noise_cap.py``), so it stays learnable;
+    a resumed policy acts with at most this noise."""
+    noise_std_schedule: tuple[tuple[int, float], ...] | None = None
+    """[[iteration, std], ...]: a piecewise-linear upper bound of the action std by training iteration,
+    held beyond its first and last points (with ``max_noise_std`` the lower of the two), projected as above;
+    e.g. [[400, 0.5], [900, 0.25]] lowers the exploration noise once the balance is learned."""
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     """Asymmetric critic MLP on the privileged observations."""
 
     def __post_init__(self) -> None:
         require(self.init_noise_std > 0, "init_noise_std", "must be > 0")
         require(self.max_noise_std is None or self.max_noise_std > 0, "max_noise_std", "must be > 0")
+        if self.noise_std_schedule is not None:
+            pts = [tuple(p) for p in self.noise_std_schedule]
+            require(len(pts) >= 1 and all(len(p) == 2 for p in pts), "noise_std_schedule",
+                    f"expected [[iteration, std], ...], got {self.noise_std_schedule}")
+            its = [p[0] for p in pts]
+            require(all(float(i) == int(i) and i >= 0 for i in its) and its == sorted(its), "noise_std_schedule",
+                    f"iterations must be whole, >= 0 and non-decreasing, got {its}")
+            require(all(p[1] > 0 for p in pts), "noise_std_schedule", f"every std must be > 0, got {pts}")
+            self.noise_std_schedule = tuple((int(i), float(s)) for i, s in pts)
         require(all(h > 0 for h in self.critic_hidden_dims), "critic_hidden_dims", "must be positive")
 
 

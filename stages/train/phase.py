@@ -7,7 +7,7 @@ from stages.train.config import PhaseConfig
 
 
 class Phase:
-    """JointPPO's ``iteration_hook``: gives the training env the phase's reward weights, once, before the rollout
+    """One of JointPPO's ``iteration_hooks``: gives the training env the phase's reward weights, once, before the rollout
     of the phase's first iteration (at once when a resume starts past it)."""
 
     def __init__(self, env: ParkourEnv, cfg: PhaseConfig):

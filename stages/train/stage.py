@@ -39,6 +39,7 @@ from stages.train.config import TrainConfig
 from stages.train.curves import plot_curves
 from stages.train.evaluate import EvalEnvs, Evaluation
 from stages.train.evaluate_checkpoint import evaluate_policy, nan_to_null
+from stages.train.noise_cap import NoiseCap
 from stages.train.phase import Phase
 from stages.train.runner import TrainRunner
 from stages.train.warm_start import warm_start
@@ -147,8 +148,12 @@ def run(cfg: TrainConfig, ctx: StageContext) -> None:
     run_cfg = env.cfg  # the phase replaces env.cfg's rewards; the evaluations keep the run's config
     before = _evaluate(evals, runner, cfg, run_cfg, f"iteration {resume_it}")
     if cfg.phase.enabled:
-        runner.alg.iteration_hook = Phase(env, cfg.phase)
-        runner.alg.iteration_hook(resume_it)
+        runner.alg.iteration_hooks.append(Phase(env, cfg.phase))
+    if cfg.model.max_noise_std is not None or cfg.model.noise_std_schedule:
+        runner.alg.iteration_hooks.append(NoiseCap(runner.alg.actor.distribution, cfg.model.max_noise_std,
+                                                   cfg.model.noise_std_schedule))
+    for hook in runner.alg.iteration_hooks:  # the first rollout's settings (a resume's included)
+        hook(resume_it)
     runner.learn(cfg.iterations, init_at_random_ep_len=resume_it == 0)
     if rank != 0:
         env.close()

@@ -157,8 +157,9 @@ class JointPPO(PPO):
         """Last measured actor-gradient norms of the surrogate and of c2 L_pred (``grad_norm_every``)."""
         self.num_updates = 0
         """Calls of ``update`` so far (the runner sets it to the iteration a resume continues from)."""
-        self.iteration_hook: Callable[[int], None] | None = None
-        """Called after each update with the iteration the next rollout belongs to (``stages/train/phase.py``)."""
+        self.iteration_hooks: list[Callable[[int], None]] = []
+        """Called in order after each update with the iteration the next rollout belongs to
+        (``stages/train/phase.py``, ``stages/train/noise_cap.py``)."""
         self.last_losses: dict[str, float] = {}
         """Loss dict of the last ``update`` (for a stage's metrics table; rsl-rl's logger gets it too)."""
 
@@ -352,8 +353,8 @@ class JointPPO(PPO):
         self.critic.update_normalization(obs)
         st.clear()
         self.num_updates += 1
-        if self.iteration_hook is not None:
-            self.iteration_hook(self.num_updates)
+        for hook in self.iteration_hooks:
+            hook(self.num_updates)
         losses = {key: value / max(num_updates, 1) for key, value in sums.items()}
         if logged_symmetry is not None:
             losses["symmetry"] = logged_symmetry  # the first mini-batch's (see above)
