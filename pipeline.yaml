@@ -296,16 +296,17 @@ profiles:
     # all 152), though the right drift (-0.22 rad/s) stays (distill_eval README, "The mirror after the
     # balance"). Timed: 1,885 s with both evaluations; the whole `--to distill_eval` 48.7 min.
     train@teacher:
-      iterations: 650
+      iterations: 875
       save_interval: 50
-      symmetry: {augmentation: true, start_iteration: 500}
       env:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
-        gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0}
-        rewards: {gait_contact: 1.0, track_ang_vel: 1.5, alive: 3.0}
+        gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
+        rewards: {gait_contact: 1.0, alive: 3.0, velocity_progress: 2.0, track_heading_rate: 3.0, track_ang_vel: 0.5}
       model:
         init_noise_std: 0.5
+        max_noise_std: 0.5
+        noise_std_schedule: [[400, 0.5], [875, 0.25]]
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
