@@ -298,6 +298,7 @@ profiles:
     train@teacher:
       iterations: 875
       save_interval: 50
+      symmetry: {augmentation: true, start_iteration: 725}
       env:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
@@ -306,7 +307,7 @@ profiles:
       model:
         init_noise_std: 0.5
         max_noise_std: 0.5
-        noise_std_schedule: [[400, 0.5], [875, 0.25]]
+        noise_std_schedule: [[600, 0.5], [875, 0.25]]
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}

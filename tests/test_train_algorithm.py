@@ -716,29 +716,33 @@ def test_noise_cap_projects_the_std_under_a_schedule_and_keeps_it_learnable(moti
     alg.actor.get_output_log_prob(torch.zeros(NUM_ENVS, 29)).sum().backward()
     assert float(dist.std_param.grad.abs().max()) == 0.0
 
-    cap = NoiseCap(dist, 0.5, ((8, 0.5), (10, 0.3)))
-    assert [cap.bound(i) for i in (0, 8, 9, 10, 50)] == pytest.approx([0.5, 0.5, 0.4, 0.3, 0.3])
-    assert NoiseCap(dist, 0.35, ((8, 0.5), (10, 0.3))).bound(8) == pytest.approx(0.35)
-    cap(7)  # as the stage calls it before the first rollout of a resume at 7
-    assert torch.all(dist.std_param == 0.5)
+    bounded = NoiseCap(dist, 0.5, None)
+    bounded(7)  # as the stage calls it before the first rollout of a resume at 7
+    assert torch.all(dist.std_param == 0.5) and dist.std_range == [1e-6, 0.5]
     alg.actor(make_obs(1), stochastic_output=True)
     dist.std_param.grad = None
     alg.actor.get_output_log_prob(torch.zeros(NUM_ENVS, 29)).sum().backward()
     assert float(dist.std_param.grad.abs().min()) > 0.0  # learnable again at the bound
     dist.std_param.grad = None
-
-    alg.iteration_hooks.append(cap)
-    alg.num_updates = 7
-    for it in (8, 9, 10):
-        rollout(alg, seed=it)
-        alg.update()
-        assert alg.num_updates == it
-        assert dist.std_range[1] == pytest.approx(cap.bound(it))
-        assert float(dist.std_param.detach().max()) <= cap.bound(it) + 1e-7
     with torch.no_grad():
         dist.std_param[0] = 0.1  # below the bound: kept
-    cap(11)
-    assert float(dist.std_param.detach()[0]) == pytest.approx(0.1) and float(dist.std_param.detach()[1:].max()) <= 0.3 + 1e-7
+    bounded(8)
+    assert float(dist.std_param.detach()[0]) == pytest.approx(0.1)
+
+    cap = NoiseCap(dist, 0.5, ((8, 0.5), (10, 0.3)))
+    assert [cap.bound(i) for i in (0, 8, 9, 10, 50)] == pytest.approx([0.5, 0.5, 0.4, 0.3, 0.3])
+    assert NoiseCap(dist, 0.35, ((8, 0.5), (10, 0.3))).bound(8) == pytest.approx(0.35)
+    alg.iteration_hooks.append(cap)
+    alg.num_updates = 7
+    cap(7)
+    for it in (8, 9, 10):
+        rollout(alg, seed=it)
+        alg.update()  # a scheduled std is set, not learned: every joint's std is the schedule's after the update
+        assert alg.num_updates == it
+        assert dist.std_range == pytest.approx([cap.bound(it)] * 2)
+        assert torch.allclose(dist.std_param.detach(), torch.full((29,), cap.bound(it)))
+        alg.actor(make_obs(it), stochastic_output=True)
+        assert torch.allclose(alg.actor.output_std, torch.full((NUM_ENVS, 29), cap.bound(it)))
 
     with pytest.raises(ValueError, match="neither max_std nor a schedule"):
         NoiseCap(dist, None, None)

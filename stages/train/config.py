@@ -101,9 +101,9 @@ class ModelConfig:
     parameter projected under it after every update (``stages/train/noise_cap.py``), so it stays learnable;
     a resumed policy acts with at most this noise."""
     noise_std_schedule: tuple[tuple[int, float], ...] | None = None
-    """[[iteration, std], ...]: a piecewise-linear upper bound of the action std by training iteration,
-    held beyond its first and last points (with ``max_noise_std`` the lower of the two), projected as above;
-    e.g. [[400, 0.5], [900, 0.25]] lowers the exploration noise once the balance is learned."""
+    """[[iteration, std], ...]: the action std by training iteration, piecewise-linear and held beyond its
+    first and last points (with ``max_noise_std`` at most that); while it is set the std is not learned.
+    E.g. [[600, 0.5], [875, 0.25]] holds 0.5 and lowers the noise once a walk is learned."""
     critic_hidden_dims: tuple[int, ...] = (512, 256, 128)
     """Asymmetric critic MLP on the privileged observations."""
 

@@ -1,11 +1,15 @@
-"""The action std's upper bound, by training iteration (``model.max_noise_std``, ``model.noise_std_schedule``).
+"""The action std by training iteration: a bound (``model.max_noise_std``) or a schedule (``model.noise_std_schedule``).
 
 rsl-rl's ``GaussianDistribution`` clamps its std parameter into ``std_range`` on every forward pass, so a
 parameter above the bound gets no gradient and never comes back: started at the cap (R1:
 ``init_noise_std`` = ``max_noise_std`` = 0.5), the std sat at 0.508-0.516 on every joint from iteration
-100 to 1599 (train README, "The action std"). Here the bound is a projection instead: after every update
-the parameter is clamped in place, so it stays learnable under the bound, and a schedule can lower the
-bound once the balance is learned, when the noise ends more of the episodes than it explores.
+100 to 1599 (train README, "The action std"). Here:
+
+- a bound alone is a projection: after every update the parameter is clamped in place, so it stays
+  learnable under the bound;
+- a schedule sets the std (both ends of ``std_range``, so no gradient moves it): R1 walked with its std
+  held at 0.5, and lowering it once a walk is learned helps, while a std learned from the start fell
+  early and settled on a shuffle (train README).
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from torch import nn
 
 
 class NoiseCap:
-    """JointPPO's iteration hook: sets the std bound of the next rollout and projects the std parameter under it."""
+    """JointPPO's iteration hook: the std of the next rollout, bounded (projected) or scheduled (set)."""
 
     def __init__(self, distribution: nn.Module, max_std: float | None,
                  schedule: tuple[tuple[int, float], ...] | None):
@@ -42,8 +46,11 @@ class NoiseCap:
         d = self.distribution
         d.std_range[1] = b
         d.log_std_range[1] = math.log(b)
+        if self.points:  # scheduled: the std is b
+            d.std_range[0] = b
+            d.log_std_range[0] = math.log(b)
         with torch.no_grad():
             if d.std_type == "scalar":
-                d.std_param.clamp_(max=b)
+                d.std_param.clamp_(d.std_range[0], b)
             else:
-                d.log_std_param.clamp_(max=math.log(b))
+                d.log_std_param.clamp_(d.log_std_range[0], math.log(b))
