@@ -281,20 +281,16 @@ profiles:
       record_s: 4.0
     # `--to distill_eval` (teacher + student + evaluation) is sized for <= 60 min on a quiet 2-core machine;
     # from a fresh clone it does not train train@parkourformer (an optional dep) and evaluates two policies.
-    # train@teacher is the fastest-learning teacher measured here per wall-clock second (distill_eval README,
-    # "A cheaper teacher iteration" and "An alive bonus"): cpu_long's gait clock and reference cycle, actor
-    # and critic [256, 128, 64] with a small scan CNN, no AMP (DAgger distils actions, not style), an alive
-    # bonus of 3/s, yaw tracking 1.5.
-    # The policy drives the 12 leg joints only (unitree_rl_gym's G1 action; waist and arms hold the default
-    # pose plus the reference cycle) and episodes end at 0.6 rad of tilt or 0.6 m of pelvis height (the
-    # evaluations still judge falls at 1.0 rad / 0.5 m): each +19% protocol episode length at iteration
-    # 200 from scratch, one seed each; together, flat / rough / slope survival (mean action) at 599 is
-    # 100 / 94 / 75% against 50 / 19 / 6% before
-    # (distill_eval README, "Fewer driven joints"). The mirror joins for the last 150 iterations (2.6 s plain,
-    # 3.5 s mirrored per iteration): from the start it halved the balance learned by 550 (protocol survival
-    # 47% against 78-87%); after the balance it costs none, and at 649 survival is 100 / 100 / 100% (87% of
-    # all 152), though the right drift (-0.22 rad/s) stays (distill_eval README, "The mirror after the
-    # balance"). Timed: 1,885 s with both evaluations; the whole `--to distill_eval` 48.7 min.
+    # train@teacher: cpu_long's gait clock and reference cycle, actor and critic [256, 128, 64] with a small scan
+    # CNN, no AMP (DAgger distils actions, not style), the 12 leg joints, episodes ending at 0.6 rad of tilt
+    # or 0.6 m of pelvis height (the evaluations judge falls at 1.0 rad / 0.5 m) (distill_eval README, "A
+    # cheaper teacher iteration", "Fewer driven joints"); R1's rewards (velocity_progress 2.0, heading rate
+    # 3.0, yaw 0.5, alive 3), which walk to goals where the earlier profile stood (distill_eval README,
+    # "R1"); the action std held at 0.5, then lowered to 0.25 over 600-875 (train README, "The action std":
+    # +60% goals reached on R1's resume); stepping in place at amplitude 0.5 under a stand command (the
+    # stop probe); the mirror for the last 150 iterations. Timed from a fresh worktree: train@teacher
+    # 2,281 s, the whole `--to distill_eval` 55.5 min; goals reached in 29 of 108 harness episodes (the
+    # earlier profile: 0), success 2 of 108 (distill_eval README, "The std schedule in the budget").
     train@teacher:
       iterations: 875
       save_interval: 50
