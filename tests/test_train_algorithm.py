@@ -698,7 +698,7 @@ def test_update_calls_the_iteration_hook_with_the_iteration_of_the_next_rollout(
     assert seen == [8, 9]
 
 
-def test_noise_cap_projects_the_std_under_a_schedule_and_keeps_it_learnable(motion_file):
+def test_noise_cap_projects_a_bounded_std_and_sets_a_scheduled_one(motion_file):
     from stages.train.config import TrainConfig
     from stages.train.noise_cap import NoiseCap
 
@@ -746,11 +746,13 @@ def test_noise_cap_projects_the_std_under_a_schedule_and_keeps_it_learnable(moti
 
     with pytest.raises(ValueError, match="neither max_std nor a schedule"):
         NoiseCap(dist, None, None)
-    with pytest.raises(ConfigError, match="noise_std_schedule: iterations must be whole, >= 0 and non-decreasing"):
+    with pytest.raises(ConfigError, match="noise_std_schedule: iterations must be >= 0 and non-decreasing"):
         build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5], [400, 0.3]]}}, "train")
     with pytest.raises(ConfigError, match="noise_std_schedule: every std must be > 0"):
         build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5], [900, 0.0]]}}, "train")
     with pytest.raises(ConfigError, match=r"noise_std_schedule: expected tuple\[tuple\[int, float\]"):
         build(TrainConfig, {"model": {"noise_std_schedule": [[500, 0.5, 1.0]]}}, "train")
+    with pytest.raises(ConfigError, match="noise_std_schedule: expected at least one"):
+        build(TrainConfig, {"model": {"noise_std_schedule": []}}, "train")
     assert build(TrainConfig, {"model": {"noise_std_schedule": [[400, 0.5], [900, 0.25]]}},
                  "train").model.noise_std_schedule == ((400, 0.5), (900, 0.25))

@@ -110,15 +110,13 @@ class ModelConfig:
     def __post_init__(self) -> None:
         require(self.init_noise_std > 0, "init_noise_std", "must be > 0")
         require(self.max_noise_std is None or self.max_noise_std > 0, "max_noise_std", "must be > 0")
-        if self.noise_std_schedule is not None:
-            pts = [tuple(p) for p in self.noise_std_schedule]
-            require(len(pts) >= 1 and all(len(p) == 2 for p in pts), "noise_std_schedule",
-                    f"expected [[iteration, std], ...], got {self.noise_std_schedule}")
-            its = [p[0] for p in pts]
-            require(all(float(i) == int(i) and i >= 0 for i in its) and its == sorted(its), "noise_std_schedule",
-                    f"iterations must be whole, >= 0 and non-decreasing, got {its}")
-            require(all(p[1] > 0 for p in pts), "noise_std_schedule", f"every std must be > 0, got {pts}")
-            self.noise_std_schedule = tuple((int(i), float(s)) for i, s in pts)
+        if self.noise_std_schedule is not None:  # the typed build has made it ((int, float), ...)
+            pts = self.noise_std_schedule
+            require(len(pts) >= 1, "noise_std_schedule", "expected at least one [iteration, std] point")
+            its = [i for i, _ in pts]
+            require(all(i >= 0 for i in its) and its == sorted(its), "noise_std_schedule",
+                    f"iterations must be >= 0 and non-decreasing, got {its}")
+            require(all(s > 0 for _, s in pts), "noise_std_schedule", f"every std must be > 0, got {list(pts)}")
         require(all(h > 0 for h in self.critic_hidden_dims), "critic_hidden_dims", "must be positive")
 
 
