@@ -87,9 +87,12 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert models == {"teacher (height scan)": "height_scan", "student (distilled)": "depth",
                       "parkourformer (direct)": "depth"}
     assert len(ev) == 3 * 2 * 9  # 3 policies x 2 noise settings x 9 types x row 0 x 1 episode
-    # no depth noise reaches the teacher: its clean and train episodes are the same
+    # no depth noise reaches the teacher: its clean and train episodes are the same, simulated once
     t = {(r["terrain_type"], r["noise"]): r["distance"] for r in ev if r["model"] == "teacher (height scan)"}
     assert all(np.isclose(t[(ty, "clean")], t[(ty, "train")]) for ty, _ in t)
+    log = (dst / "artifacts/distill_eval/log.txt").read_text()
+    assert "teacher (height scan), noise train: renders no depth, the episodes of noise clean" in log
+    assert log.count("noise train: 9 cells x 1 episodes") == 2  # the student's and parkourformer's rollouts
     md = (dst / "artifacts/distill_eval/tables.md").read_text()
     for row in ("| teacher (height scan) |", "| student (distilled) |", "| parkourformer (direct) |",
                 "privileged height scan instead of depth: teacher (height scan)",

@@ -74,19 +74,29 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
         "depth" if "depth" in train_cfg["rsl_rl"]["obs_groups"]["actor"] else "proprioception"
     rows: list[dict] = []
     policy = None
+    # An env that renders no depth (the teacher's) is one the noise settings cannot reach: its episodes
+    # under every setting are those of the first, so they are simulated once and labelled per setting.
+    without_depth: tuple[str, list[dict]] | None = None
     for setting_name in cfg.noise:
         setting = parse_setting(setting_name)
-        run = make_eval_env(env_cfg, cfg.protocol, setting.overrides, cfg.nthread)
-        if policy is None:
-            if file.suffix == ".onnx":
-                policy = OnnxPolicy(file)
-            else:  # loaded on the CPU; the paper profile's env lives on the GPU
-                actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions)
-                policy = TorchPolicy(actor.to(run.env.device))
-        print(f"distill_eval: {name} ({file.name}), noise {setting.name}: {len(run.cells)} cells x "
-              f"{cfg.protocol.episodes} episodes on {run.env.num_envs} envs", flush=True)
-        recs = rollout(run.env, policy, run.cells, cfg.protocol.episodes, cfg.protocol.seed)
-        run.env.close()
+        if without_depth is not None:
+            print(f"distill_eval: {name}, noise {setting.name}: renders no depth, the episodes of noise "
+                  f"{without_depth[0]}", flush=True)
+            recs = without_depth[1]
+        else:
+            run = make_eval_env(env_cfg, cfg.protocol, setting.overrides, cfg.nthread)
+            if policy is None:
+                if file.suffix == ".onnx":
+                    policy = OnnxPolicy(file)
+                else:  # loaded on the CPU; the paper profile's env lives on the GPU
+                    actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions)
+                    policy = TorchPolicy(actor.to(run.env.device))
+            print(f"distill_eval: {name} ({file.name}), noise {setting.name}: {len(run.cells)} cells x "
+                  f"{cfg.protocol.episodes} episodes on {run.env.num_envs} envs", flush=True)
+            recs = rollout(run.env, policy, run.cells, cfg.protocol.episodes, cfg.protocol.seed)
+            if run.env.depth_camera is None:
+                without_depth = (setting.name, recs)
+            run.env.close()
         for r in recs:
             rows.append({"model": name, "ablation": spec.ablation, "perception": perception,
                          "policy_file": file.name, "checkpoint_hash": digest,
