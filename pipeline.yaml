@@ -287,10 +287,12 @@ profiles:
     # cheaper teacher iteration", "Fewer driven joints"); R1's rewards (velocity_progress 2.0, heading rate
     # 3.0, yaw 0.5, alive 3), which walk to goals where the earlier profile stood (distill_eval README,
     # "R1"); the action std held at 0.5, then lowered to 0.25 over 600-875 (train README, "The action std":
-    # +60% goals reached on R1's resume); stepping in place at amplitude 0.5 under a stand command (the
-    # stop probe); the mirror for the last 150 iterations. Timed from a fresh worktree: train@teacher
-    # 2,281 s, the whole `--to distill_eval` 55.5 min; goals reached in 29 of 108 harness episodes (the
-    # earlier profile: 0), success 2 of 108 (distill_eval README, "The std schedule in the budget").
+    # +60% goals reached on R1's resume); stepping in place at amplitude 0.5 under a stand command; a
+    # quarter of the velocity resamples (every 5-10 s) a stop, since the harness's goal mode stops at the
+    # goal and 33 of E1's 37 arrivals then fell (distill_eval README, "Stops in the teacher's training":
+    # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 150 iterations.
+    # train@teacher 2,281 s timed on a quiet machine (session 27, without the stops, which cost nothing per
+    # iteration); the whole `--to distill_eval` 55.5 min then, 74.9 min on a machine 51% slower (session 28).
     train@teacher:
       iterations: 875
       save_interval: 50
@@ -299,6 +301,7 @@ profiles:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
+        commands: {stop_fraction: 0.25, resample_s: [5.0, 10.0]}
         rewards: {gait_contact: 1.0, alive: 3.0, velocity_progress: 2.0, track_heading_rate: 3.0, track_ang_vel: 0.5}
       model:
         init_noise_std: 0.5
@@ -307,17 +310,18 @@ profiles:
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
-    # distill: 256 envs x 24 steps, ~3.5 s per iteration on 2 cores; p anneals from 1 to 0 over the first 40%.
-    # 200 iterations: with 300 the action gap fell to 0.012-0.019 by 160-190 and little after (0.010-0.013
-    # at 240-300), and the 100 saved (~350 s) pay for the teacher's mirror and its 50 more iterations.
+    # distill: 256 envs x 24 steps, ~3.3 s per iteration on 2 cores; p anneals from 1 to 0 over the first 80.
+    # 300 iterations: the student of the teacher that stops reached 7 goals of 108 at 200 (the teacher 39),
+    # 31 at 300 (distill_eval README, "Stops in the teacher's training").
     distill:
-      iterations: 200
+      iterations: 300
       num_envs: 256
       num_steps_per_env: 24
       save_interval: 50
       teacher_prob: {anneal_iterations: 80}
     # teacher, student and parkourformer (if built), 5 noise settings each: ~40 s per policy and setting (the
-    # evaluate stage's measured cpu protocol), 3 x 5 x 40 s ~10 min (2 x 5 x 40 s ~7 min without it)
+    # evaluate stage's measured cpu protocol); the teacher renders no depth, so it runs once for all five:
+    # (1 + 2 x 5) x 40 s ~7 min (1 + 5 ~4 min without parkourformer)
     distill_eval:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "latency:100"]
