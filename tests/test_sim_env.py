@@ -20,7 +20,7 @@ from shared.sim import EnvConfig, ParkourEnv, commands, curriculum, rewards
 from shared.sim.config import RewardConfig
 from shared.sim.rotations import yaw_of
 from shared.sim.state import MdpState
-from shared.sim.tiles import load_tiles
+from shared.sim.tiles import TileTable, load_tiles
 
 torch.set_num_threads(1)
 
@@ -1025,6 +1025,34 @@ def test_turn_cycle_is_half_the_turning_clips_difference_and_steers_the_pd_targe
         build(EnvConfig, {"gait": {"turn_clips": ["turn_l"]}})
     with pytest.raises(ValueError, match="env.gait.turn_clips.*set env.gait.reference_clip"):
         make_env(2, depth={"enabled": False}, gait={"clock": True, "turn_clips": ["turn_l", "turn_r"]})
+
+
+def test_first_goal_fraction_ends_goal_episodes_at_the_first_goal() -> None:
+    """first_goal_fraction: a goal episode drawn for it ends at the tile's first goal and stands (a zero
+    command, success on the timeout); the others go on to the tile's second goal."""
+    over = {"velocity_fraction": 0.0, "standing_fraction": 0.0}
+    runs = {}
+    for frac in (0.0, 1.0):
+        env = make_env(2, commands=over | {"first_goal_fraction": frac}, depth={"enabled": False})
+        t = env.tiles  # the flat grid has one goal per tile: add a second 2 m east of the first
+        second = t.goals + torch.tensor([2.0, 0.0, 0.0])
+        env.tiles = TileTable(**{**vars(t), "goals": torch.cat([t.goals, second], dim=1),
+                                 "num_goals": torch.full_like(t.num_goals, 2)})
+        env.reset()
+        assert env.first_goal_only.tolist() == [frac == 1.0] * 2
+        qpos = env.backend.state("qpos")
+        qpos[:, :2] = env.tiles.goals[env.tile, 0, :2].to(qpos.dtype)  # the base on the first goal
+        env.backend.forward(torch.arange(2))
+        env.step(torch.zeros(2, 29))
+        runs[frac] = env
+    on, off = runs[1.0], runs[0.0]
+    assert on.goal_reached.all() and (on.command == 0).all()
+    assert not off.goal_reached.any() and (off.goal_index == 1).all() and (off.command[:, 0] > 0.3).all()
+    half = make_env(256, commands=over | {"first_goal_fraction": 0.5}, depth={"enabled": False})
+    assert 0.35 < float(half.first_goal_only.float().mean()) < 0.65
+    assert not make_env(8, commands=over).first_goal_only.any()
+    with pytest.raises(ConfigError, match="first_goal_fraction"):
+        build(EnvConfig, {"commands": {"first_goal_fraction": -0.1}})
 
 
 def test_stop_fraction_zeroes_velocity_resamples() -> None:

@@ -71,6 +71,7 @@ def eval_env_config(env_cfg: dict[str, Any], protocol: Protocol, noise: dict[str
     cfg.setdefault("curriculum", {})["enabled"] = False
     cfg.setdefault("commands", {})["standing_fraction"] = 0.0
     cfg["commands"]["velocity_fraction"] = 0.0  # every episode steers to its tile's goals
+    cfg["commands"]["first_goal_fraction"] = 0.0  # the protocol's goals cut the sequence (and no draws)
     cfg.setdefault("reference_init", {})["probability"] = 0.0  # every episode starts at the spawn, default pose
     cfg["terminations"] = {**cfg.get("terminations", {}), **JUDGED_FALLS, "episode_length_s": protocol.episode_length_s}
     depth = cfg.setdefault("depth", {})

@@ -110,6 +110,10 @@ class CommandConfig:
     """Velocity mode: share of the resamples (drawn per resample) whose new command is zero, so episodes
     hold walk-to-stop transitions, as the harness's goal mode does at the last goal (Isaac Lab draws its
     standing envs per resample, too); ``standing_fraction`` covers whole standing episodes."""
+    first_goal_fraction: float = 0.0
+    """Goal mode: share of the goal episodes (drawn per episode) whose sequence ends at the tile's first goal,
+    so they arrive and then stand out the episode, as the harness's traversal does (``protocol.goals`` 1);
+    the rest steer through all the tile's goals, which a 20 s episode rarely finishes."""
     goal_radius: float = 0.4
     """A goal counts as reached within this distance (m) (FACTS §4)."""
     stand_threshold: float = 0.1
@@ -125,7 +129,7 @@ class CommandConfig:
             flo, fhi = getattr(self, full)
             require(flo <= lo and hi <= fhi, init, f"{[lo, hi]} must lie inside {full} {[flo, fhi]}")
         require(self.resample_s[0] > 0, "resample_s", "must be > 0")
-        for k in ("standing_fraction", "stop_fraction", "velocity_fraction"):
+        for k in ("standing_fraction", "stop_fraction", "velocity_fraction", "first_goal_fraction"):
             require(0.0 <= getattr(self, k) <= 1.0, k, f"must be in [0, 1], got {getattr(self, k)}")
         require(0 < self.curriculum_step <= 1, "curriculum_step", "must be in (0, 1]")
         require(0 < self.curriculum_threshold < 1, "curriculum_threshold", "must be in (0, 1)")

@@ -179,6 +179,8 @@ class ParkourEnv(VecEnv):
         self.goal_index = z(dtype=torch.long)
         self.goal_reached = z(dtype=torch.bool)
         """[N] the final goal of the episode has been reached."""
+        self.first_goal_only = z(dtype=torch.bool)
+        """[N] bool: this goal episode ends at the tile's first goal (``first_goal_fraction``)."""
         cols = self.tiles.num_cols
         self.col = torch.arange(n, device=dev) % cols
         """[N] type column of each env (fixed)."""
@@ -439,7 +441,8 @@ class ParkourEnv(VecEnv):
         # goals, metrics, command for the next step
         base_xy = s.base_pos[:, :2]
         goals = self.tiles.goals[self.tile]
-        self.goal_index, final = commands.advance_goals(base_xy, goals, self.goal_index, self.tiles.num_goals[self.tile],
+        num_goals = torch.where(self.first_goal_only, 1, self.tiles.num_goals[self.tile])
+        self.goal_index, final = commands.advance_goals(base_xy, goals, self.goal_index, num_goals,
                                                        cfg.commands.goal_radius)
         self.goal_reached |= final & ~unstable
         goal_xy = goals[torch.arange(n, device=dev), self.goal_index, :2]
@@ -666,6 +669,8 @@ class ParkourEnv(VecEnv):
         cc = cfg.commands
         self.standing[ids] = torch.rand(k, generator=g, device=dev) < cc.standing_fraction
         self.velocity_mode[ids] = torch.rand(k, generator=g, device=dev) < cc.velocity_fraction
+        if cc.first_goal_fraction > 0:  # drawn only when on, so other configs keep their random streams
+            self.first_goal_only[ids] = torch.rand(k, generator=g, device=dev) < cc.first_goal_fraction
         self.velocity_command[ids] = commands.sample_velocity(k, cc.ranges(self.command_level), g, dev)
         self.speed_limit[ids] = commands.sample_speed_limit(k, cc, g, dev)
         self.resample_timer[ids] = commands.sample_resample_time(k, cc, g, dev)
