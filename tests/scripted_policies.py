@@ -27,10 +27,12 @@ class ZeroPolicy:
 
 
 class ScriptedWalker:
-    """Carries the robot toward its goal while solid ground lies just under a foot; the actions are zeros."""
+    """Carries the robot toward its goal while solid ground lies just under a foot; the actions are zeros.
+    At the last goal it stops, or with ``walk_on`` it goes on at ``speed`` along world +x (a policy that
+    ignores the stop command)."""
 
-    def __init__(self, env: ParkourEnv, speed: float = 0.5, reach: float = 0.08):
-        self.env, self.speed, self.reach = env, speed, reach
+    def __init__(self, env: ParkourEnv, speed: float = 0.5, reach: float = 0.08, walk_on: bool = False):
+        self.env, self.speed, self.reach, self.walk_on = env, speed, reach, walk_on
         self.xfrc = torch.from_numpy(env.backend.batch.bind("xfrc_applied"))  # [N, nbody, 6] world force, torque
         self.geom_xpos = torch.from_numpy(env.backend.batch.bind("geom_xpos"))  # [N, ngeom, 3]
         self.sole = torch.tensor([env.model.geom(g).id for side in FOOT_GEOMS for g in side])
@@ -55,7 +57,8 @@ class ScriptedWalker:
         to_goal = goal - xy
         dist = to_goal.norm(dim=-1, keepdim=True).clamp(min=1e-6)
         v_des = to_goal / dist * torch.clamp(dist * 2.0, max=self.speed)
-        v_des = torch.where(env.goal_reached[:, None], torch.zeros_like(v_des), v_des)
+        after = torch.tensor([self.speed if self.walk_on else 0.0, 0.0]).expand_as(v_des)
+        v_des = torch.where(env.goal_reached[:, None], after, v_des)
         # hold the soles 4 cm above the highest ground under them
         z_ref = z - (gap.amin(-1) - 0.04)
         f = torch.zeros(n, 3)

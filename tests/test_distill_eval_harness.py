@@ -72,6 +72,11 @@ def test_default_success_is_a_traversal_to_the_first_goal(smoke_terrain) -> None
     assert all(1.775 - 0.4 < x["progress"] <= 1.775 + 1e-3 for x in row0)
     row1 = [x for x in recs if x["row"] == 1]  # the wide gap: it falls in on the way
     assert row1 and all(not x["success"] and x["progress"] < 1.775 - 0.4 for x in row1)
+    # the speed after the goal: ~0 for a walker that stops there, NaN for one that never arrived
+    assert all(x["speed_after_goal"] < 0.1 for x in row0) and all(math.isnan(x["speed_after_goal"]) for x in row1)
+    on = rollout(run.env, ScriptedWalker(run.env, speed=0.8, walk_on=True), run.cells, 1, 0)
+    on0 = [x for x in on if x["row"] == 0]
+    assert on0 and all(0.5 < x["speed_after_goal"] < 0.85 for x in on0), [x["speed_after_goal"] for x in on0]
 
 
 def test_goal_paths_and_a_protocol_no_policy_could_meet_is_flagged(smoke_terrain) -> None:

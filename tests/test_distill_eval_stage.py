@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import torch
@@ -35,6 +36,12 @@ def test_wilson_matches_a_hand_computation() -> None:
     assert tables.wilson(5, 5, z=1.96) == pytest.approx((1 - 3.8416 / 8.8416, 1.0))
     m, lo, hi = tables.mean_interval([1.0, 2.0, 3.0])
     assert m == 2.0 and hi - m == pytest.approx(tables.Z95 * 1.0 / math.sqrt(3))
+    # the speed after the goal is averaged over the episodes that arrived (NaN: never arrived)
+    t = pa.table({"model": ["a"] * 4, "noise": ["clean"] * 4, "terrain_type": ["x", "x", "y", "y"],
+                  "speed_after_goal": [0.2, math.nan, 0.6, 0.4]})
+    rec = tables.speed_after_goal_table(t, ["a"], "clean", ["x", "y"])[0]
+    assert rec["x"]["value"] == 0.2 and rec["x"]["n"] == 1 and rec["y"]["value"] == pytest.approx(0.5)
+    assert rec["mean"]["n"] == 3 and rec["mean"]["value"] == pytest.approx(0.4)
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +80,8 @@ def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terra
     # 2 models x 3 settings x 2 types x 2 rows x 2 episodes
     assert t.num_rows == 2 * 3 * 2 * 2 * 2
     for col in ("model", "checkpoint_hash", "terrain_type", "row", "seed", "noise", "success", "goals_reached",
-                "target_near_ratio", "tracking_vel", "distance", "progress", "time_to_goal", "termination",
+                "target_near_ratio", "tracking_vel", "distance", "progress", "time_to_goal", "speed_after_goal",
+                "termination",
                 "edge_contacts_per_step", "joint_limit_hits", "torque_limit_hits", "path_x"):
         assert col in t.column_names, col
     rows = t.to_pylist()
@@ -87,7 +95,7 @@ def test_stage_writes_every_output_reproducibly(tmp_path, train_run, smoke_terra
         assert x["distance"] == pytest.approx(y["distance"], abs=1e-3)
     md = (out / "tables.md").read_text()
     assert "## Table 1" in md and "| mlp_pt |" in md and "## Table 3" in md and "| mlp_onnx |" in md
-    assert "gaussian:0.1" in md
+    assert "gaussian:0.1" in md and "## Speed after the goal (m/s)" in md
     # tables.csv holds Wilson bounds recomputed from eval.parquet
     csv_rows = (out / "tables.csv").read_text().splitlines()
     line = next(r for r in csv_rows if r.startswith("table1_success,mlp_pt,gaps_crossing,"))

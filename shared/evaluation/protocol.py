@@ -114,6 +114,8 @@ class _EpisodeTracker:
         self.goals = z(torch.long)
         self.success = z(torch.bool)
         self.time_to_goal = torch.full((n,), math.nan, device=dev)
+        self.goal_xy = torch.full((n, 2), math.nan, device=dev)
+        """[N, 2] base xy on the step the last goal was first reached (NaN before)."""
         self.cause = z(torch.long)
         self.t = 0
         """Steps since the wave started (every env's clock, running or not)."""
@@ -152,6 +154,7 @@ class _EpisodeTracker:
         self.goals = torch.where(run, torch.maximum(self.goals, reached), self.goals)
         first = run & env.goal_reached & self.time_to_goal.isnan()
         self.time_to_goal = torch.where(first, self.steps * env.dt, self.time_to_goal)
+        self.goal_xy = torch.where(first[:, None], xy, self.goal_xy)
         self.t += 1
         if self.t % PATH_EVERY == 0:
             self.xy.append(torch.where(run[:, None], xy, self.xy[-1]))
@@ -216,6 +219,10 @@ def _records(env: ParkourEnv, t: _EpisodeTracker, batch: list[tuple[Cell, int]],
     # the protocol's last goal (the table is cut to protocol.goals): how much nearer the episode ended than it began
     goal = env.tiles.goals[tile, env.tiles.num_goals[tile] - 1, :2].cpu()  # [N, 2]
     progress = ((goal - xy[:, 0]).norm(dim=-1) - (goal - t.end_xy.cpu()).norm(dim=-1)).tolist()
+    # after the goal the command is zero: a robot that stops moves ~0 m/s (NaN: never arrived, or no step since)
+    after = t.steps * env.dt - t.time_to_goal
+    walk_on = torch.where(after > 0, (t.end_xy - t.goal_xy).norm(dim=-1) / after.clamp_min(env.dt),
+                          torch.full_like(after, math.nan)).tolist()
     out = []
     for i, (cell, ep) in enumerate(batch):
         if int(tile[i]) != cell.tile:
@@ -227,6 +234,7 @@ def _records(env: ParkourEnv, t: _EpisodeTracker, batch: list[tuple[Cell, int]],
             "num_goals": int(env.tiles.num_goals[cell.tile]),
             "target_near_ratio": float(t.near[i] / steps[i]), "tracking_vel": float(t.track[i] / steps[i]),
             "distance": float(t.path[i]), "progress": progress[i], "time_to_goal": float(t.time_to_goal[i]),
+            "speed_after_goal": walk_on[i],
             "duration_s": float(t.steps[i] * env.dt), "termination": CAUSES[int(t.cause[i])],
             "edge_contacts_per_step": float(t.edge_contacts[i] / steps[i]),
             "joint_limit_hits": int(t.joint_limit_hits[i]), "torque_limit_hits": int(t.torque_limit_hits[i]),

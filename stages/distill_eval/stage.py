@@ -128,6 +128,10 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
         t_prog = tables.progress_table(table, models, noise, types)
         parts += [f"\n{tables.PROGRESS_HEADING}\n",
                   tables.markdown(t_prog, [*types, "mean"], [*types, "Mean"], digits=2)]
+    if "speed_after_goal" in table.column_names:
+        t_walk = tables.speed_after_goal_table(table, models, noise, types)
+        parts += [f"\n{tables.SPEED_AFTER_GOAL_HEADING}\n",
+                  tables.markdown(t_walk, [*types, "mean"], [*types, "Mean"], digits=2)]
     if "perception" in table.column_names:
         scan = sorted({m for m, p in zip(table["model"].to_pylist(), table["perception"].to_pylist(), strict=True)
                        if p == "height_scan"})
@@ -138,6 +142,8 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
                 ("survival", t_surv, [*types, "mean"])]
     if "progress" in table.column_names:
         sections.append(("progress_m", t_prog, [*types, "mean"]))
+    if "speed_after_goal" in table.column_names:
+        sections.append(("speed_after_goal_m_per_s", t_walk, [*types, "mean"]))
     if abl:
         parts += ["\n## Table 3: ablations, success rate (%)\n", tables.markdown(t3, [*types, "mean"], [*types, "Mean"])]
         sections.append(("table3_ablation_success", t3, [*types, "mean"]))

@@ -20,6 +20,9 @@ Z95 = 1.959963984540054
 SURVIVAL_HEADING = "## Survival (%) to the timeout per terrain type"
 PROGRESS_HEADING = ("## Progress toward the goal (m) per terrain type: how much nearer the episode ended than it "
                     "began (success needs the goal distance less the goal radius)")
+SPEED_AFTER_GOAL_HEADING = ("## Speed after the goal (m/s) per terrain type: net base displacement from the arrival "
+                            "to the episode's end, per second, over the episodes that arrived (a robot that stops "
+                            "as commanded: ~0)")
 
 
 def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
@@ -98,12 +101,23 @@ def survival_table(table: pa.Table, models: list[str], noise: str, types: list[s
 
 def progress_table(table: pa.Table, models: list[str], noise: str, types: list[str]) -> list[dict]:
     """Mean progress toward the goal (m) per model and type, with its 95% interval and count."""
+    return mean_table(table, models, noise, types, "progress")
+
+
+def speed_after_goal_table(table: pa.Table, models: list[str], noise: str, types: list[str]) -> list[dict]:
+    """Mean base speed after reaching the goal (m/s) per model and type, over the episodes that reached it."""
+    return mean_table(table, models, noise, types, "speed_after_goal")
+
+
+def mean_table(table: pa.Table, models: list[str], noise: str, types: list[str], column: str) -> list[dict]:
+    """Mean of ``column`` per model and type, with its 95% interval and count; NaN values are left out."""
     rows = [r for r in _rows(table) if r["noise"] == noise]
     out = []
     for m in models:
         rec: dict = {"model": m}
         for t in [*types, "mean"]:
-            sel = [r["progress"] for r in rows if r["model"] == m and (t == "mean" or r["terrain_type"] == t)]
+            sel = [r[column] for r in rows if r["model"] == m and (t == "mean" or r["terrain_type"] == t)
+                   and not math.isnan(r[column])]
             v, lo, hi = mean_interval(sel)
             rec[t] = {"value": v, "low": lo, "high": hi, "n": len(sel)}
         out.append(rec)
