@@ -291,8 +291,8 @@ profiles:
     # quarter of the velocity resamples (every 5-10 s) a stop, since the harness's goal mode stops at the
     # goal and 33 of E1's 37 arrivals then fell (distill_eval README, "Stops in the teacher's training":
     # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 150 iterations.
-    # train@teacher 2,281 s timed on a quiet machine (session 27, without the stops, which cost nothing per
-    # iteration); the whole `--to distill_eval` 55.5 min then, 74.9 min on a machine 51% slower (session 28).
+    # Timed as committed (the stops, distill 300) on a quiet machine, session 29: `--to distill_eval` 58:09
+    # in all, train@teacher 2,338.5 s, distill 894.5 s, distill_eval 230.1 s (distill_eval README).
     train@teacher:
       iterations: 875
       save_interval: 50
