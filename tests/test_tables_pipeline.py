@@ -4,6 +4,7 @@ a rerun runs nothing, one instance's param change reruns it and the tables only.
 from __future__ import annotations
 
 import json
+import math
 import shutil
 import subprocess
 import sys
@@ -67,9 +68,10 @@ def test_smoke_tables_end_to_end_then_noop_then_one_instance(tmp_path: Path) -> 
     assert tex.count("\\begin{tabular}{lcccccccccc}") == 2 and "\\begin{tabular}{lcc}" in tex
     assert "w/o future prediction &" in tex and "\\scriptsize[" in tex
     csv = (out / "tables.csv").read_text().splitlines()
-    # Tables 1-3, then survival and progress for each of the 8 instances once (ParkourFormer is in 1 and 3)
+    # Tables 1-3, then survival, progress and the speed after the goal for each of the 8 instances once
+    # (ParkourFormer is in 1 and 3)
     assert csv[0] == "table,model,column,value,low,high,episodes"
-    assert len(csv) == 1 + 4 * 10 + 4 * 2 + 5 * 10 + 2 * 8 * 10
+    assert len(csv) == 1 + 4 * 10 + 4 * 2 + 5 * 10 + 3 * 8 * 10
     surv = [r for r in reader(csv) if r[0] == "survival"]
     prog = [r for r in reader(csv) if r[0] == "progress_m"]
     assert len({r[1] for r in surv}) == len({r[1] for r in prog}) == 8
@@ -81,6 +83,12 @@ def test_smoke_tables_end_to_end_then_noop_then_one_instance(tmp_path: Path) -> 
     for key, name in label.items():
         assert means[name] == pytest.approx(sum(by_model[key]) / 9, rel=1e-5, abs=1e-6)
     assert "## Survival (%) to the timeout" in md and "## Progress toward the goal (m)" in md
+    # the speed after the goal counts only the episodes that arrived (NaN otherwise)
+    walk = [r for r in reader(csv) if r[0] == "speed_after_goal_m_per_s"]
+    assert len({r[1] for r in walk}) == 8 and "## Speed after the goal (m/s)" in md
+    for key, name in label.items():
+        arrived = sum(not math.isnan(r["speed_after_goal"]) for r in ep.to_pylist() if r["model"] == key)
+        assert next(int(r[6]) for r in walk if r[1] == name and r[2] == "mean") == arrived
     assert sorted(set(ep["model"].to_pylist())) == sorted(INSTANCES) and ep.num_rows == 8 * 9
     # every instance ran the same cells and seeds
     cells = {m: sorted((r["terrain_type"], r["row"], r["seed"]) for r in ep.to_pylist() if r["model"] == m)

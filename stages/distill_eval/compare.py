@@ -80,6 +80,7 @@ def write_tables(table: pa.Table, cfg: CompareConfig, out: Path) -> str:
     every = [m for m in dict.fromkeys([*cfg.table1, *cfg.table3]) if m in present]
     t_surv = labelled(tables.survival_table(table, every, cfg.noise, types))
     t_prog = labelled(tables.progress_table(table, every, cfg.noise, types))
+    t_walk = labelled(tables.speed_after_goal_table(table, every, cfg.noise, types))
     note = (f"Depth noise `{cfg.noise}`; {cfg.protocol.episodes} episode(s) per (terrain, row) cell, seed "
             f"{cfg.protocol.seed}, the same cells for every model. Cells: value [95% interval] (episodes); "
             "success intervals are Wilson score intervals, Table 2's mean +- 1.96 standard errors.\n")
@@ -93,11 +94,14 @@ def write_tables(table: pa.Table, cfg: CompareConfig, out: Path) -> str:
         f"\n{tables.SURVIVAL_HEADING}\n", tables.markdown(t_surv, cols, heads, first="Model"),
         f"\n{tables.PROGRESS_HEADING}\n",
         tables.markdown(t_prog, cols, heads, first="Model", digits=2),
+        f"\n{tables.SPEED_AFTER_GOAL_HEADING}\n",
+        tables.markdown(t_walk, cols, heads, first="Model", digits=2),
     ]) + "\n"
     (out / "tables.md").write_text(md)
     tables.write_csv(out / "tables.csv", [("table1_success", t1, cols), ("table2", t2, m2),
                                           ("table3_ablation_success", t3, cols), ("survival", t_surv, cols),
-                                          ("progress_m", t_prog, cols)])
+                                          ("progress_m", t_prog, cols),
+                                          ("speed_after_goal_m_per_s", t_walk, cols)])
     tex = ["% Tables 1-3 (pipeline run --to tables); cells: value [95% interval] (episodes)",
            "% Table 1: performance comparison of different models across various terrains",
            tables.latex(t1, cols, heads), "",
