@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import click
 import pytest
 import torch
 from tensordict import TensorDict
@@ -186,8 +187,9 @@ def test_turn_probe_holds_each_command_and_measures_heading() -> None:
     # every frame of every step, the reset frame included, carries the held command
     want = torch.tensor([c for c in cmds for _ in range(2)])[:, None].expand(4, pobs.HISTORY, 3)
     assert len(actor.seen) == 20 and all(torch.allclose(s, want) for s in actor.seen)
-    # a robot held in its default pose stands for 0.4 s and does not turn
-    assert all(r["alive"] == 2 and abs(r["heading_rate"]) < 0.05 for r in recs), recs
+    # a robot held in its default pose stands for 0.4 s and does not turn; its base sways ~4 cm as it
+    # starts to topple (under PD alone it falls in ~1.3 s), far below a walk's 0.4+ m/s
+    assert all(r["alive"] == 2 and abs(r["heading_rate"]) < 0.05 and 0 < r["speed"] < 0.2 for r in recs), recs
     assert actor.sampled == [False] * 20
     probe(actor, {k: v for k, v in QUIET.items() if k != "terrain"}, cmds[:1], envs_per_command=1, seconds=0.1,
           stochastic=True)
@@ -197,6 +199,11 @@ def test_turn_probe_holds_each_command_and_measures_heading() -> None:
             {"command": [0.0, 0.0, -1.0], "heading_rate": 0.5}, {"command": [0.0, 0.0, 1.0], "heading_rate": math.nan}]
     assert yaw_following(recs) == pytest.approx((0.5 - 0.5) / 2)
     assert yaw_following(recs[1:2]) == pytest.approx(0.5) and math.isnan(yaw_following(recs[:1]))
+    # the CLI's --command parses three numbers and names the option when it cannot
+    from stages.train.turn_probe import parse_command
+    assert parse_command("0.4,0,-0.5") == (0.4, 0.0, -0.5)
+    with pytest.raises(click.BadParameter, match="'0.4,0' is not three comma-separated numbers"):
+        parse_command("0.4,0")
     flat = torch.zeros(1, 8 * 96)
     patched = with_command(flat, torch.tensor([[0.1, 0.2, 0.3]])).view(8, 96)
     assert torch.equal(patched[:, pobs.SLICES["velocity_command"]], torch.tensor([0.1, 0.2, 0.3]).expand(8, 3))
