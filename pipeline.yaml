@@ -290,12 +290,16 @@ profiles:
     # +60% goals reached on R1's resume); stepping in place at amplitude 0.5 under a stand command; a
     # quarter of the velocity resamples (every 5-10 s) a stop, since the harness's goal mode stops at the
     # goal and 33 of E1's 37 arrivals then fell (distill_eval README, "Stops in the teacher's training":
-    # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 150 iterations.
-    # Timed as committed (the stops, distill 300) on a quiet machine, session 29: `--to distill_eval` 58:09
-    # in all, train@teacher 2,338.5 s, distill 894.5 s, distill_eval 230.1 s (distill_eval README).
+    # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 150 iterations; and only
+    # the two types the distill bar reads (rows 0-2 of rough_ground and climb_slope, row 0 flat): on all
+    # nine the teacher's walk fell too often to keep 14 s of walking on after its goal (distill_eval
+    # README, "The teacher on the bar's terrain": harness successes 16 -> 30 of 192, its student's 5 -> 51).
+    # Timed session 30 on a slower machine: `--to distill_eval` 62:59 in all, train@teacher 2,410.2 s,
+    # distill 1,037.2 s, distill_eval 307.0 s, over the 60 min; session 29's run of the same work took 58:09.
     train@teacher:
       iterations: 875
       save_interval: 50
+      terrain_types: [rough_ground, climb_slope]
       symmetry: {augmentation: true, start_iteration: 725}
       env:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
