@@ -62,7 +62,7 @@ def probe(actor: torch.nn.Module, env_cfg, commands=None, envs_per_command: int 
             step = (yaw - prev + math.pi) % (2 * math.pi) - math.pi
             turned += torch.where(alive, step, torch.zeros_like(step))
             alive &= ~dones.bool()
-            end_xy = torch.where(alive[:, None], env.backend.state("qpos")[:, :2].float(), end_xy)
+            end_xy = torch.where(alive[:, None], env.last_state.base_pos[:, :2], end_xy)
             prev = yaw.clone()
     env.close()
     out = []
