@@ -46,11 +46,12 @@ def main() -> None:
     from shared.sim.config import EnvConfig
     from stages.distill_eval.distill import rsl_rl_cfg, student_env_config
     from stages.distill_eval.student_runner import StudentRunner
+    from stages.motion_retarget.stage import run as retarget
     from stages.terrain_gen.stage import run as bake
     from stages.train.stage import select_tiles
 
     spec = load(ROOT / "pipeline.yaml")
-    params = spec.resolve_params(args.profile, names=["terrain_gen", "train@teacher", "distill"])
+    params = spec.resolve_params(args.profile, names=["motion_retarget", "terrain_gen", "train@teacher", "distill"])
     teacher, cfg = params["train@teacher"], params["distill"]
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
@@ -62,9 +63,16 @@ def main() -> None:
         select_tiles(tmp / "terrain_gen/tiles.parquet", tiles, teacher.terrain_types, teacher.max_row)
         env_dict = student_env_config(to_dict(teacher.env), cfg, tmp / "terrain_gen/terrain.npz", tiles, cfg.seed,
                                       cfg.device)
+        gait = teacher.env.gait
+        if gait.reference_clip is not None or gait.turn_clips is not None:
+            # the stage reads the resolved cycle from the teacher's train_cfg.json; here it comes from the clips
+            mr = params["motion_retarget"]
+            mr.write_mcap, mr.write_plots = False, False
+            retarget(mr, StageContext.standalone("motion_retarget", tmp / "motion_retarget"))
+            env_dict["gait"]["motions"] = str(tmp / "motion_retarget/motions.parquet")
         env = ParkourEnv(build(EnvConfig, env_dict, "distill.env"))
-        runner = StudentRunner(env, rsl_rl_cfg(cfg, teacher_rl["actor"], teacher_rl["obs_groups"]["actor"]),
-                               log_dir=None, device=cfg.device)
+        runner = StudentRunner(env, rsl_rl_cfg(cfg, teacher_rl["actor"], teacher_rl["obs_groups"]["actor"],
+                                               gait_clock=env.gait_clock), log_dir=None, device=cfg.device)
         runner.alg.teacher_loaded = True  # a fresh teacher: timing only
         collect, learn = [], []
         upd = runner.alg.update

@@ -82,11 +82,15 @@ def check_teacher_layout(teacher_cfg: dict[str, Any], obs: TensorDict, where: Pa
     return groups
 
 
-def rsl_rl_cfg(cfg: DistillConfig, teacher_actor: dict[str, Any], teacher_groups: list[str], rank: int = 0) -> dict:
-    """The ``train_cfg`` dict of rsl-rl's DistillationRunner (``teacher_actor``: the teacher run's rsl_rl actor)."""
+def rsl_rl_cfg(cfg: DistillConfig, teacher_actor: dict[str, Any], teacher_groups: list[str], rank: int = 0,
+               gait_clock: bool = False) -> dict:
+    """The ``train_cfg`` dict of rsl-rl's DistillationRunner (``teacher_actor``: the teacher run's rsl_rl actor;
+    ``gait_clock``: the env observes the gait phase, so the student's frames carry it too)."""
     student = {"class_name": cfg.student.class_name, **cfg.student.actor_kwargs,
                "distribution_cfg": {"class_name": "GaussianDistribution", "init_std": cfg.student.action_std,
                                     "std_type": "scalar"}}
+    if gait_clock:
+        student["frame_dim"] = policy_obs.obs_dim(gait_clock=True)
     return {
         "num_steps_per_env": cfg.num_steps_per_env,
         "save_interval": cfg.save_interval,
@@ -119,9 +123,7 @@ def run(cfg: DistillConfig, ctx: StageContext) -> None:
     env = ParkourEnv(build(EnvConfig, env_dict, "distill.env"))
     teacher_groups = check_teacher_layout(teacher_cfg, env.get_observations(), teacher_cfg_path)
 
-    train_cfg = rsl_rl_cfg(cfg, dict(teacher_cfg["rsl_rl"]["actor"]), teacher_groups, rank)
-    if env.gait_clock:  # the teacher's env observes the gait phase, so the student's frames carry it too
-        train_cfg["student"]["frame_dim"] = policy_obs.obs_dim(gait_clock=True)
+    train_cfg = rsl_rl_cfg(cfg, dict(teacher_cfg["rsl_rl"]["actor"]), teacher_groups, rank, env.gait_clock)
     ckpt_dir = ctx.out("checkpoints/x").parent
     if rank == 0:
         train_cfg["logger"] = {"class_name": "stages.distill_eval.distill_metrics:DistillMetrics",
