@@ -296,12 +296,15 @@ profiles:
     # README, "The teacher on the bar's terrain": harness successes 16 -> 30 of 192, its student's 5 -> 51).
     # Timed session 30 on a slower machine: `--to distill_eval` 62:59 in all, train@teacher 2,410.2 s,
     # distill 1,037.2 s, distill_eval 307.0 s, over the 60 min; session 29's run of the same work took 58:09.
+    # So since session 31 the teacher steps 320 envs, not 384 (every iteration-indexed schedule kept; ~17% off
+    # its iteration), and distill_eval sweeps 3 noise settings, not 5 (distill_eval README, "A margin on the hour").
     train@teacher:
       iterations: 875
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
       symmetry: {augmentation: true, start_iteration: 725}
       env:
+        num_envs: 320
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
@@ -323,12 +326,13 @@ profiles:
       num_steps_per_env: 24
       save_interval: 50
       teacher_prob: {anneal_iterations: 80}
-    # teacher, student and parkourformer (if built), 5 noise settings each: ~40 s per policy and setting (the
-    # evaluate stage's measured cpu protocol); the teacher renders no depth, so it runs once for all five:
-    # (1 + 2 x 5) x 40 s ~7 min (1 + 5 ~4 min without parkourformer)
+    # teacher, student and parkourformer (if built), 3 noise settings each: ~50 s per policy and setting with
+    # session 30's longer-lived policies (307 s for 1 + 5); the teacher renders no depth, so it runs once for
+    # all three: (1 + 2 x 3) x 50 s ~6 min (1 + 3 ~3.5 min without parkourformer). The evaluate stage and the
+    # paper profile keep the full sweep.
     distill_eval:
       protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
-      noise: [clean, train, "gaussian:0.05", "dropout:0.1", "latency:100"]
+      noise: [clean, train, "latency:100"]
       record_s: 4.0
     # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances
     tables:
