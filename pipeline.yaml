@@ -296,15 +296,14 @@ profiles:
     # README, "The teacher on the bar's terrain": harness successes 16 -> 30 of 192, its student's 5 -> 51).
     # Timed session 30 on a slower machine: `--to distill_eval` 62:59 in all, train@teacher 2,410.2 s,
     # distill 1,037.2 s, distill_eval 307.0 s, over the 60 min; session 29's run of the same work took 58:09.
-    # So since session 31 the teacher steps 320 envs, not 384 (every iteration-indexed schedule kept; ~17% off
-    # its iteration), and distill_eval sweeps 3 noise settings, not 5 (distill_eval README, "A margin on the hour").
+    # So since session 31 distill_eval sweeps 3 noise settings, not 5 (distill_eval README, "A margin on the
+    # hour"). A teacher of 320 envs, not 384, timed 51:21 in all but fell to 2 harness successes of 192 (30).
     train@teacher:
       iterations: 875
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
       symmetry: {augmentation: true, start_iteration: 725}
       env:
-        num_envs: 320
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
