@@ -310,6 +310,17 @@ def test_the_teacher_train_config_reads_the_height_scan_and_renders_no_depth():
     assert depth["obs_groups"]["actor"] == ["policy", "depth"] and "scan_shape" not in depth["actor"]
 
 
+def test_the_student_frames_carry_the_gait_phase_when_the_teacher_env_observes_it():
+    from shared import policy_obs
+    from stages.distill_eval.distill import rsl_rl_cfg
+
+    actor = {"class_name": "shared.models.mlp:MLPActor"}
+    clocked = rsl_rl_cfg(DistillConfig(), actor, ["policy", "height_scan"], gait_clock=True)
+    assert clocked["student"]["frame_dim"] == policy_obs.obs_dim(gait_clock=True) == policy_obs.OBS_DIM + 2
+    assert "frame_dim" not in rsl_rl_cfg(DistillConfig(), actor, ["policy", "height_scan"])["student"]
+    assert clocked["obs_groups"] == {"student": ["policy", "depth"], "teacher": ["policy", "height_scan"]}
+
+
 def test_dagger_updates_move_the_student_toward_the_teacher():
     env = RecordingEnv(32)
     runner = make_runner(env, {"start": 0.0, "end": 0.0, "anneal_iterations": 0}, prediction_loss_coef=0.0)
