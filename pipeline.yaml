@@ -297,7 +297,9 @@ profiles:
     # Timed session 30 on a slower machine: `--to distill_eval` 62:59 in all, train@teacher 2,410.2 s,
     # distill 1,037.2 s, distill_eval 307.0 s, over the 60 min; session 29's run of the same work took 58:09.
     # So since session 31 distill_eval sweeps 3 noise settings, not 5 (distill_eval README, "A margin on the
-    # hour"). A teacher of 320 envs, not 384, timed 51:21 in all but fell to 2 harness successes of 192 (30).
+    # hour"): timed 59:16 in all (train@teacher 2,209.9 s, distill 1,091.3 s, distill_eval 231.1 s) on a
+    # machine whose speed moved within the run. A teacher of 320 envs, not 384, timed 51:21 in all but fell to
+    # 2 harness successes of 192 (30).
     train@teacher:
       iterations: 875
       save_interval: 50
