@@ -31,7 +31,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from shared.config import build, to_dict  # noqa: E402
-from shared.pipeline.context import StageContext  # noqa: E402
 from shared.pipeline.spec import load  # noqa: E402
 
 
@@ -42,34 +41,29 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=ROOT / "artifacts/bench/distill_iteration.json")
     args = ap.parse_args()
 
+    # the profile's terrain and motions, as train's benchmark builds them
+    from train_iteration import build_inputs
+
     from shared.sim import ParkourEnv
     from shared.sim.config import EnvConfig
     from stages.distill_eval.distill import rsl_rl_cfg, student_env_config
     from stages.distill_eval.student_runner import StudentRunner
-    from stages.motion_retarget.stage import run as retarget
-    from stages.terrain_gen.stage import run as bake
     from stages.train.stage import select_tiles
 
     spec = load(ROOT / "pipeline.yaml")
-    params = spec.resolve_params(args.profile, names=["motion_retarget", "terrain_gen", "train@teacher", "distill"])
+    params = spec.resolve_params(args.profile, names=["train@teacher", "distill"])
     teacher, cfg = params["train@teacher"], params["distill"]
     torch.manual_seed(cfg.seed)
     torch.set_num_threads(cfg.torch_threads)
     teacher_rl = teacher.rsl_rl_cfg("unused", cfg.device)
     with tempfile.TemporaryDirectory(prefix="distill_iteration.") as tmp:
         tmp = Path(tmp)
-        bake(params["terrain_gen"], StageContext.standalone("terrain_gen", tmp / "terrain_gen"))
+        terrain, all_tiles, motions = build_inputs(spec, args.profile, tmp)
         tiles = tmp / "train_tiles.parquet"
-        select_tiles(tmp / "terrain_gen/tiles.parquet", tiles, teacher.terrain_types, teacher.max_row)
-        env_dict = student_env_config(to_dict(teacher.env), cfg, tmp / "terrain_gen/terrain.npz", tiles, cfg.seed,
-                                      cfg.device)
-        gait = teacher.env.gait
-        if gait.reference_clip is not None or gait.turn_clips is not None:
-            # the stage reads the resolved cycle from the teacher's train_cfg.json; here it comes from the clips
-            mr = params["motion_retarget"]
-            mr.write_mcap, mr.write_plots = False, False
-            retarget(mr, StageContext.standalone("motion_retarget", tmp / "motion_retarget"))
-            env_dict["gait"]["motions"] = str(tmp / "motion_retarget/motions.parquet")
+        select_tiles(all_tiles, tiles, teacher.terrain_types, teacher.max_row)
+        env_dict = student_env_config(to_dict(teacher.env), cfg, terrain, tiles, cfg.seed, cfg.device)
+        # the stage reads a gait teacher's resolved cycle from its train_cfg.json; here it comes from the clips
+        env_dict["gait"]["motions"] = str(motions)
         env = ParkourEnv(build(EnvConfig, env_dict, "distill.env"))
         runner = StudentRunner(env, rsl_rl_cfg(cfg, teacher_rl["actor"], teacher_rl["obs_groups"]["actor"],
                                                gait_clock=env.gait_clock), log_dir=None, device=cfg.device)
