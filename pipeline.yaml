@@ -327,12 +327,14 @@ profiles:
       num_steps_per_env: 24
       save_interval: 50
       teacher_prob: {anneal_iterations: 80}
-    # teacher, student and parkourformer (if built), 3 noise settings each: ~50 s per policy and setting with
-    # session 30's longer-lived policies (307 s for 1 + 5); the teacher renders no depth, so it runs once for
-    # all three: (1 + 2 x 3) x 50 s ~6 min (1 + 3 ~3.5 min without parkourformer). The evaluate stage and the
-    # paper profile keep the full sweep.
+    # teacher, student and parkourformer (if built), 3 noise settings each; the teacher renders no depth, so
+    # it runs once for all three: 1 + 2 x 3 runs (1 + 3 without parkourformer). The evaluate stage and the
+    # paper profile keep the full sweep. 16 episodes per cell on the two types the distill bar reads (4 on
+    # the other seven): 180 episodes per run, which stream through the 108 env slots in 49 s for session 31's
+    # 320-env student (the waves took 57 s for the 108 episodes of 4 per cell; distill_eval README, "More
+    # episodes for the same minutes").
     distill_eval:
-      protocol: {episodes: 4, rows: [0, 1, 2], num_envs: 108}
+      protocol: {episodes: 4, type_episodes: {rough_ground: 16, climb_slope: 16}, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "latency:100"]
       record_s: 4.0
     # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances

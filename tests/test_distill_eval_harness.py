@@ -105,13 +105,73 @@ def test_zero_policy_falls_and_scores_no_success() -> None:
     assert not any(x["success"] for x in recs)
     assert all(x["termination"] in ("torso_contact", "tilt", "base_low") for x in recs)
     assert all(0.3 < x["duration_s"] < 3.0 for x in recs)  # it stands a moment, then tips over
-    # one 10 Hz path clock per wave: every episode's path has the same length, and the straight line
+    # the path: the spawn, a point at 10 Hz on the rollout's clock, the last position; the straight line
     # from its first to its last point is no longer than the path length summed at 50 Hz
-    assert len({len(x["path_x"]) for x in recs}) == 1 and all(len(x["path_x"]) == len(x["path_y"]) >= 2 for x in recs)
+    for x in recs:
+        steps = round(x["duration_s"] / run.env.dt)
+        assert len(x["path_x"]) == len(x["path_y"]) == 1 + steps // 5 + (steps % 5 > 0)
     for x in recs:
         chord = math.hypot(x["path_x"][-1] - x["path_x"][0], x["path_y"][-1] - x["path_y"][0])
         assert chord <= x["distance"] + 1e-4
         assert abs(x["progress"]) <= x["distance"] + 1e-4  # no nearer to the goal than the base moved
+
+
+class _CountingZero(ZeroPolicy):
+    """Zero actions; counts the observation rows it is asked for."""
+
+    def __init__(self):
+        self.rows = 0
+
+    def __call__(self, obs) -> torch.Tensor:
+        self.rows += obs["policy"].shape[0]
+        return super().__call__(obs)
+
+
+def test_episodes_stream_through_fewer_slots_with_the_same_outcomes() -> None:
+    """12 episodes through 5 slots: each recorded once, in cell order, each the same episode as in 12 slots."""
+    p = Protocol(episodes=3, episode_length_s=5.0, num_envs=5)
+    wide = make_eval_env(_env_cfg(), Protocol(episodes=3, episode_length_s=5.0, num_envs=12), {"level": 0.0}, 1)
+    narrow = make_eval_env(_env_cfg(), p, {"level": 0.0}, 1)
+    assert wide.env.num_envs == 12 and narrow.env.num_envs == 5
+    a = rollout(wide.env, ZeroPolicy(), wide.cells, 3, 0)
+    counting = _CountingZero()
+    b = rollout(narrow.env, counting, narrow.cells, 3, 0)
+    assert len(a) == len(b) == 12
+    key = lambda x: (x["terrain_type"], x["row"], x["episode"])  # noqa: E731
+    assert [key(x) for x in b] == [key(x) for x in a] == [(c.type, c.row, e) for c in narrow.cells for e in range(3)]
+    assert {x["env_slot"] for x in b} == set(range(5)) and max(x["start_step"] for x in b) > 0
+    assert all(x["start_step"] == 0 for x in a)
+    # a slot's later episodes start where its last one ended (the env's own reset, no idle step)
+    for slot in range(5):
+        mine = sorted((x for x in b if x["env_slot"] == slot), key=lambda x: x["start_step"])
+        assert len(mine) >= 2
+        for prev, nxt in zip(mine, mine[1:], strict=False):
+            assert nxt["start_step"] == prev["start_step"] + round(prev["duration_s"] / narrow.env.dt)
+    # no randomisation and the same spawn: an episode is the same wherever and whenever its slot runs it
+    for x, y in zip(a, b, strict=True):
+        assert x["termination"] == y["termination"] and x["duration_s"] == pytest.approx(y["duration_s"])
+        assert x["distance"] == pytest.approx(y["distance"], abs=1e-4)
+        assert x["progress"] == pytest.approx(y["progress"], abs=1e-4)
+    # the policy is asked only for the slots with an episode running: one row per episode step, fewer
+    # than the slots times the steps (the third round runs 2 of 5)
+    assert counting.rows == sum(round(x["duration_s"] / narrow.env.dt) for x in b)
+    assert counting.rows < 5 * max(x["start_step"] + round(x["duration_s"] / narrow.env.dt) for x in b)
+
+
+def test_type_episodes_run_more_episodes_on_the_named_types(smoke_terrain) -> None:
+    p = Protocol(episodes=1, type_episodes={"gaps_crossing": 3}, episode_length_s=1.0, num_envs=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UnreachableGoalWarning)  # 1 s episodes on purpose
+        run = make_eval_env(_env_cfg(**smoke_terrain), p, {"level": 0.0}, nthread=1)
+    recs = rollout(run.env, ZeroPolicy(), run.cells, p.episodes, p.seed)
+    per_cell = {(c.type, c.row): sum(1 for x in recs if (x["terrain_type"], x["row"]) == (c.type, c.row))
+                for c in run.cells}
+    assert all(k == (3 if t == "gaps_crossing" else 1) for (t, _), k in per_cell.items()), per_cell
+    assert sum(per_cell.values()) == len(recs) > len(run.cells)
+    with pytest.raises(ValueError, match=r"protocol.type_episodes: unknown terrain type\(s\) \['stairs'\]"):
+        make_eval_env(_env_cfg(**smoke_terrain), Protocol(type_episodes={"stairs": 2}), {"level": 0.0}, 1)
+    with pytest.raises(ValueError, match="type_episodes"):
+        Protocol(type_episodes={"gaps_crossing": 0})
 
 
 def _rollout_obs(env: ParkourEnv, steps: int) -> list:

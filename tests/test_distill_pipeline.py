@@ -92,7 +92,7 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert all(np.isclose(t[(ty, "clean")], t[(ty, "train")]) for ty, _ in t)
     log = (dst / "artifacts/distill_eval/log.txt").read_text()
     assert "teacher (height scan), noise train: renders no depth, the episodes of noise clean" in log
-    assert log.count("noise train: 9 cells x 1 episodes") == 2  # the student's and parkourformer's rollouts
+    assert log.count("noise train: 9 episodes of 9 cells") == 2  # the student's and parkourformer's rollouts
     md = (dst / "artifacts/distill_eval/tables.md").read_text()
     for row in ("| teacher (height scan) |", "| student (distilled) |", "| parkourformer (direct) |",
                 "privileged height scan instead of depth: teacher (height scan)",

@@ -13,12 +13,20 @@ from shared.evaluation.noise import CORRUPTIONS, NoiseSetting, parse_setting
 from shared.evaluation.protocol_config import Protocol
 
 if TYPE_CHECKING:
-    from shared.evaluation.protocol import CAUSES, Cell, EvalRun, grid_cells, make_eval_env, rollout
+    from shared.evaluation.protocol import (
+        CAUSES,
+        Cell,
+        EvalRun,
+        episode_jobs,
+        grid_cells,
+        make_eval_env,
+        rollout,
+    )
 
-_ENV_SIDE = ("CAUSES", "Cell", "EvalRun", "grid_cells", "make_eval_env", "rollout")
+_ENV_SIDE = ("CAUSES", "Cell", "EvalRun", "episode_jobs", "grid_cells", "make_eval_env", "rollout")
 
-__all__ = ["CAUSES", "CORRUPTIONS", "Cell", "EvalRun", "NoiseSetting", "Protocol", "grid_cells", "make_eval_env",
-           "parse_setting", "rollout"]
+__all__ = ["CAUSES", "CORRUPTIONS", "Cell", "EvalRun", "NoiseSetting", "Protocol", "episode_jobs", "grid_cells",
+           "make_eval_env", "parse_setting", "rollout"]
 
 
 def __getattr__(name: str) -> Any:

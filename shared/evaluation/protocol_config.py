@@ -3,7 +3,7 @@ torch or the simulator, so stage configs holding one validate without importing 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from shared.config import require
 from shared.sim.config import TerminationConfig
@@ -21,6 +21,8 @@ class Protocol:
 
     episodes: int = 8
     """Episodes per (type, row) cell."""
+    type_episodes: dict[str, int] = field(default_factory=dict)
+    """Episodes per cell of the named types, in place of ``episodes`` (more where a comparison reads)."""
     types: tuple[str, ...] = ()
     """Terrain types to evaluate (empty: every type of the tile table)."""
     rows: tuple[int, ...] = ()
@@ -28,9 +30,9 @@ class Protocol:
     episode_length_s: float = 20.0
     """Timeout (s) of an evaluation episode."""
     num_envs: int = 64
-    """Envs stepped together (episodes of a wave)."""
+    """Env slots stepped together; the episodes stream through them (a slot that ends starts the next)."""
     seed: int = 0
-    """Seed of wave 0 (wave w uses seed + w)."""
+    """Seed of the rollout's env and depth-noise generators (seeded once, at its start)."""
     goals: int = 1
     """Goals of the tile's sequence an episode must reach for success (a tile with fewer needs all of its own).
     1 is a traversal: from the spawn across the tile's feature to the goal ahead (3.775 m on the 8 m tiles).
@@ -39,6 +41,8 @@ class Protocol:
 
     def __post_init__(self) -> None:
         require(self.episodes >= 1, "episodes", f"must be >= 1, got {self.episodes}")
+        bad = {t: k for t, k in self.type_episodes.items() if not isinstance(k, int) or k < 1}
+        require(not bad, "type_episodes", f"counts must be integers >= 1, got {bad}")
         require(self.episode_length_s > 0, "episode_length_s", f"must be > 0, got {self.episode_length_s}")
         require(self.goals >= 1, "goals", f"must be >= 1, got {self.goals}")
         require(self.num_envs >= 1, "num_envs", f"must be >= 1, got {self.num_envs}")

@@ -19,7 +19,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from shared.evaluation import make_eval_env, parse_setting, rollout
+from shared.evaluation import episode_jobs, make_eval_env, parse_setting, rollout
 from shared.evaluation.policies import TorchPolicy, load_checkpoint_actor, load_train_cfg
 from shared.pipeline.context import StageContext
 from stages.distill_eval import plots, tables
@@ -55,7 +55,8 @@ def evaluate_instance(name: str, folder: Path, cfg: CompareConfig, terrain: Path
     setting = parse_setting(cfg.noise)
     run = make_eval_env(env_config(train_cfg, terrain, tiles), cfg.protocol, setting.overrides, cfg.nthread)
     actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions).to(run.env.device)
-    print(f"tables: {name} ({file.name}): {len(run.cells)} cells x {cfg.protocol.episodes} episodes", flush=True)
+    total = len(episode_jobs(run.cells, cfg.protocol.episodes))
+    print(f"tables: {name} ({file.name}): {total} episodes of {len(run.cells)} cells", flush=True)
     recs = rollout(run.env, TorchPolicy(actor), run.cells, cfg.protocol.episodes, cfg.protocol.seed)
     run.env.close()
     return [{"model": name, "policy_file": f"{folder.name}/{file.name}", "noise": setting.name, **r} for r in recs]

@@ -23,7 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from shared.evaluation import Protocol, make_eval_env, parse_setting, rollout
+from shared.evaluation import Protocol, episode_jobs, make_eval_env, parse_setting, rollout
 from shared.evaluation.policies import (
     OnnxPolicy,
     TorchPolicy,
@@ -91,8 +91,9 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
                 else:  # loaded on the CPU; the paper profile's env lives on the GPU
                     actor = load_checkpoint_actor(file, train_cfg, run.env.get_observations(), run.env.num_actions)
                     policy = TorchPolicy(actor.to(run.env.device))
-            print(f"distill_eval: {name} ({file.name}), noise {setting.name}: {len(run.cells)} cells x "
-                  f"{cfg.protocol.episodes} episodes on {run.env.num_envs} envs", flush=True)
+            total = len(episode_jobs(run.cells, cfg.protocol.episodes))
+            print(f"distill_eval: {name} ({file.name}), noise {setting.name}: {total} episodes of {len(run.cells)} "
+                  f"cells on {run.env.num_envs} env slots", flush=True)
             recs = rollout(run.env, policy, run.cells, cfg.protocol.episodes, cfg.protocol.seed)
             if run.env.depth_camera is None:
                 without_depth = (setting.name, recs)
@@ -231,7 +232,7 @@ def write_report(table: pa.Table, cfg: DistillEvalConfig, out: Path, field: Heig
 
 def _record(cfg: DistillEvalConfig, env_cfg: dict, policy: Any, ctx: StageContext) -> None:
     """rollouts.mcap (and rollouts.mp4) of ``record_episodes`` episodes per terrain type, hardest row evaluated."""
-    proto = Protocol(**{**vars(cfg.protocol), "episodes": 1, "episode_length_s": cfg.record_s})
+    proto = Protocol(**{**vars(cfg.protocol), "episodes": 1, "type_episodes": {}, "episode_length_s": cfg.record_s})
     run = make_eval_env(env_cfg, proto, parse_setting(cfg.table_noise).overrides, cfg.nthread)
     by_type: dict[str, list] = {}
     for c in run.cells:
