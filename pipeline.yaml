@@ -299,7 +299,9 @@ profiles:
     # So since session 31 distill_eval sweeps 3 noise settings, not 5 (distill_eval README, "A margin on the
     # hour"): timed 59:16 in all (train@teacher 2,209.9 s, distill 1,091.3 s, distill_eval 231.1 s) on a
     # machine whose speed moved within the run. A teacher of 320 envs, not 384, timed 51:21 in all but fell to
-    # 2 harness successes of 192 (30).
+    # 2 harness successes of 192 (30). Session 32 (the streamed harness, 180 episodes per run): 80:48 on a
+    # machine 1.2-1.5x slower for the same teacher and distillation (train@teacher 3,223.7 s, distill 1,300.8
+    # s, distill_eval 289.1 s; distill_eval README, "More episodes for the same minutes").
     train@teacher:
       iterations: 875
       save_interval: 50
