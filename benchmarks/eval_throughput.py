@@ -62,6 +62,11 @@ def main() -> None:
     proto = Protocol(episodes=args.episodes, episode_length_s=args.episode_s, num_envs=args.envs, rows=tuple(args.rows))
     run = make_eval_env(env_cfg, proto, parse_setting("train").overrides, args.nthread)
     env = run.env
+    # a wave is num_envs // cells episodes of every cell: the waves must cover the same episodes as the stream
+    per_wave = env.num_envs // len(run.cells)
+    if per_wave < 1 or env.num_envs % len(run.cells) or args.episodes % per_wave:
+        ap.error(f"--envs {env.num_envs} must be a multiple of the {len(run.cells)} cells whose episodes per cell "
+                 f"divide --episodes {args.episodes} (one wave: the same episode count of every cell)")
     torch.manual_seed(0)
     if train_cfg is not None:
         policy = TorchPolicy(load_checkpoint_actor(args.policy, train_cfg, env.get_observations(), env.num_actions))
@@ -82,7 +87,6 @@ def main() -> None:
     eval_steps = calls * env.num_envs
 
     # the same episodes in waves of num_envs: a wave's jobs are num_envs // cells episodes of every cell
-    per_wave = max(1, env.num_envs // len(run.cells))
     t = time.perf_counter()
     waves = [rollout(env, inner, run.cells, per_wave, proto.seed + w) for w in range(proto.episodes // per_wave)]
     wave_wall = time.perf_counter() - t

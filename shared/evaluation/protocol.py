@@ -307,11 +307,10 @@ def _records(env: ParkourEnv, t: _EpisodeTracker, slots: torch.Tensor, seed: int
     dev = t.steps.device
     s = slots.to(dev)
     steps = t.steps[s].clamp(min=1)
-    tile = t.tile[slots]
+    tile = t.tile[slots].to(env.tiles.goals.device)
     start, end = t.start_xy[s].cpu(), t.end_xy[s].cpu()  # [M, 2]
     # the protocol's last goal (the table is cut to protocol.goals): how much nearer the episode ended than it began
-    goal = env.tiles.goals[tile.to(env.tiles.goals.device), env.tiles.num_goals[tile.to(env.tiles.goals.device)] - 1,
-                           :2].cpu()  # [M, 2]
+    goal = env.tiles.goals[tile, env.tiles.num_goals[tile] - 1, :2].cpu()  # [M, 2]
     progress = ((goal - start).norm(dim=-1) - (goal - end).norm(dim=-1)).tolist()
     # after the goal the command is zero: a robot that stops moves ~0 m/s (NaN: never arrived, or no step since)
     after = t.steps[s] * env.dt - t.time_to_goal[s]
