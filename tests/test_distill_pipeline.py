@@ -62,6 +62,10 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert teacher_cfg["rsl_rl"]["obs_groups"]["actor"] == ["policy", "height_scan"]
     assert teacher_cfg["stage"]["env"]["depth"]["enabled"] is False
     assert teacher_cfg["rsl_rl"]["actor"]["scan_shape"] == [17, 11]
+    # as in cpu, the teacher trains on the pyramidal friction cone; its student and both evaluations inherit it
+    assert teacher_cfg["stage"]["env"]["friction_cone"] == "pyramidal"
+    student_cfg = json.loads((dst / "artifacts/distill/train_cfg.json").read_text())
+    assert student_cfg["stage"]["env"]["friction_cone"] == "pyramidal"
 
     out = dst / "artifacts/distill"
     m = pq.read_table(out / "distill_metrics.parquet").to_pylist()
@@ -87,6 +91,8 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert models == {"teacher (height scan)": "height_scan", "student (distilled)": "depth",
                       "parkourformer (direct)": "depth"}
     assert len(ev) == 3 * 2 * 9  # 3 policies x 2 noise settings x 9 types x row 0 x 1 episode
+    assert {r["model"]: r["friction_cone"] for r in ev} == {
+        "teacher (height scan)": "pyramidal", "student (distilled)": "pyramidal", "parkourformer (direct)": "elliptic"}
     # no depth noise reaches the teacher: its clean and train episodes are the same, simulated once
     t = {(r["terrain_type"], r["noise"]): r["distance"] for r in ev if r["model"] == "teacher (height scan)"}
     assert all(np.isclose(t[(ty, "clean")], t[(ty, "train")]) for ty, _ in t)
@@ -96,6 +102,7 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     md = (dst / "artifacts/distill_eval/tables.md").read_text()
     for row in ("| teacher (height scan) |", "| student (distilled) |", "| parkourformer (direct) |",
                 "privileged height scan instead of depth: teacher (height scan)",
+                "pyramidal friction cone, as trained: student (distilled), teacher (height scan); the other rows",
                 "## Success rate (%) per depth-noise setting: student (distilled)"):
         assert row in md, row
 

@@ -15,6 +15,7 @@ from shared import amp_state as amp
 from shared import policy_obs as pobs
 from shared.config import ConfigError, build
 from shared.g1 import DEFAULT_BASE_HEIGHT, DEFAULT_JOINT_POS, JOINT_INDEX
+from shared.g1.mujoco_model import FRICTION_CONES, build_mujoco_spec
 from shared.heightfield import Heightfield
 from shared.sim import EnvConfig, ParkourEnv, commands, curriculum, rewards
 from shared.sim.config import RewardConfig
@@ -203,6 +204,29 @@ def test_balance_feedback_from_policy_obs_stands_5s() -> None:
         if dones.any():
             break
     assert dones.any()
+
+
+def test_pyramidal_friction_cone_stands_like_the_elliptic() -> None:
+    """env.friction_cone reaches the model, and the balance loop above under MuJoCo's pyramidal cone
+    stands as it does under the elliptic one: other contact forces (a different base path), the same
+    stance within millimetres. A bad name is refused naming the field."""
+    paths = {}
+    for cone in ("elliptic", "pyramidal"):
+        env = make_env(2, friction_cone=cone)
+        assert env.model.opt.cone == FRICTION_CONES[cone]
+        obs, xyz = env.get_observations(), []
+        for _ in range(250):
+            obs, _, dones, _ = env.step(_balance_actions(obs["policy"], env.action_scale))
+            assert not dones.any(), f"{cone}: terminated at step {len(xyz)}"
+            xyz.append(env.backend.state("qpos")[:, :3].clone())
+        paths[cone] = torch.stack(xyz)  # [T, 2, 3]
+    gap = (paths["pyramidal"] - paths["elliptic"]).abs().amax(dim=(0, 1))  # [3] x, y, z
+    # measured: 6.4 mm in x (the feet slip differently), 0.06 mm in y, 2.0 mm in z over the 5 s
+    assert 1e-7 < float(gap.max()) and float(gap[:2].max()) < 0.015 and float(gap[2]) < 0.005, gap.tolist()
+    with pytest.raises(ConfigError, match="friction_cone"):
+        build(EnvConfig, {"friction_cone": "conical"})
+    with pytest.raises(ValueError, match="friction_cone"):
+        build_mujoco_spec(friction_cone="conical")
 
 
 def test_each_env_spawns_on_its_own_tile() -> None:

@@ -79,12 +79,13 @@ if TYPE_CHECKING:
 
 
 def build_mujoco_spec(terrain: Heightfield | None = None, *, self_collision: bool = False,
-                      body_collision: bool = True, visual: bool = False) -> mujoco.MjSpec:
+                      body_collision: bool = True, visual: bool = False,
+                      friction_cone: str = "elliptic") -> mujoco.MjSpec:
     """Fresh, uncompiled G1 MjSpec; see ``shared.g1.mujoco_model.build_mujoco_spec``."""
     from shared.g1 import mujoco_model
 
-    return mujoco_model.build_mujoco_spec(terrain, self_collision=self_collision,
-                                          body_collision=body_collision, visual=visual)
+    return mujoco_model.build_mujoco_spec(terrain, self_collision=self_collision, body_collision=body_collision,
+                                          visual=visual, friction_cone=friction_cone)
 
 
 def build_mujoco_model(terrain: Heightfield | None = None, *, self_collision: bool = False,

@@ -7,7 +7,8 @@ Layout of the compiled model:
   then the 29 hinges in JOINT_NAMES order: qpos[7:36], qvel[6:35];
 - 29 position actuators, named like their joints, in the same order: ctrl = joint target (rad),
   kp / kv = ACTUATORS.kp / kd, forcerange = +-ACTUATORS.effort_limit; joint armature set;
-- physics: timestep SIM_DT (0.005 s), integrator implicitfast, elliptic friction cones, sparse
+- physics: timestep SIM_DT (0.005 s), integrator implicitfast, elliptic friction cones (or pyramidal:
+  ``friction_cone``), sparse
   constraint Jacobian, Newton solver capped at 10 iterations / 20 line-search iterations (mjlab's
   G1 settings). Against MuJoCo's defaults (pyramidal, dense, 100/50) the base of tests/test_g1.py's
   balance loop stays within 2 mm over 5 s and a pure-PD fall within 7 mm, while 256 batched envs
@@ -302,19 +303,29 @@ def _build(terrain: Heightfield | None, *, self_collision: bool, body_collision:
     return spec
 
 
+FRICTION_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+"""``friction_cone`` name -> MuJoCo's opt.cone."""
+
+
 def build_mujoco_spec(terrain: Heightfield | None = None, *, self_collision: bool = False,
-                      body_collision: bool = True, visual: bool = False) -> mujoco.MjSpec:
+                      body_collision: bool = True, visual: bool = False,
+                      friction_cone: str = "elliptic") -> mujoco.MjSpec:
     """A fresh, uncompiled G1 MjSpec (layout in the module docstring).
 
     ``terrain``: heightfield to stand on (else a plane ``floor``); ``self_collision``: let robot geoms
     touch each other (pairs already touching in the default pose are excluded); ``body_collision``:
     keep fitted primitives on the links besides the feet; ``visual``: keep the URDF visual meshes in
-    geom group 2 (loading them adds ~0.3 s).
+    geom group 2 (loading them adds ~0.3 s); ``friction_cone``: ``elliptic`` (the exact Coulomb cone)
+    or ``pyramidal`` (MuJoCo's default: 4 edges per foot contact, a cheaper Newton step).
     """
+    if friction_cone not in FRICTION_CONES:
+        raise ValueError(f"friction_cone: {friction_cone!r} is not one of {sorted(FRICTION_CONES)}")
     _check_terrain(terrain)
     excludes = _self_contact_excludes(body_collision) if self_collision else ()
-    return _build(terrain, self_collision=self_collision, body_collision=body_collision, visual=visual,
+    spec = _build(terrain, self_collision=self_collision, body_collision=body_collision, visual=visual,
                   excludes=excludes)
+    spec.option.cone = FRICTION_CONES[friction_cone]
+    return spec
 
 
 def build_mujoco_model(terrain: Heightfield | None = None, *, self_collision: bool = False,

@@ -616,6 +616,12 @@ class EnvConfig:
     has one entry per driven joint, in joint order; the env's observations and rewards still see all 29
     (the held ones at 0). None: all 29. unitree_rl_gym trains the G1 on its 12 leg joints:
     [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]."""
+    friction_cone: Literal["elliptic", "pyramidal"] = "elliptic"
+    """MuJoCo's friction cone (``opt.cone``; shared.g1.mujoco_model sets elliptic, the exact Coulomb cone).
+    ``pyramidal`` (MuJoCo's default) approximates it by 4 edges per foot contact and makes a physics step
+    of a walking G1 ~20% cheaper with the Newton solver (one mj_step on the cpu teacher's walking states:
+    98 against 127 us), a training iteration of the cpu teacher 13-18% (benchmarks/train_iteration.py);
+    the elliptic-trained teacher keeps its harness success under it (stages/distill_eval/README.md)."""
     torch_threads: int = 1
     """Torch intra-op threads inside env calls (restored after). MuJoCo's batch threads keep the
     cores busy between calls, and a second torch thread then stalls every parallel op (measured

@@ -113,7 +113,7 @@ class ParkourEnv(VecEnv):
         self.tile_size = float((self.tiles.bounds[0, 1] - self.tiles.bounds[0, 0]).item())
 
         # model and physics
-        spec = build_mujoco_spec(field)
+        spec = build_mujoco_spec(field, friction_cone=cfg.friction_cone)
         add_contact_force_sensor(spec, IMU_SITE)
         rc = cfg.randomization
         self.engine_delay = (rc.actuator_delay and rc.actuator_delay_steps[1] > 0 and rc.delay_in_engine

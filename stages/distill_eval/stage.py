@@ -100,7 +100,8 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
             run.env.close()
         for r in recs:
             rows.append({"model": name, "ablation": spec.ablation, "perception": perception,
-                         "policy_file": file.name, "checkpoint_hash": digest,
+                         "friction_cone": env_cfg.get("friction_cone", "elliptic"), "policy_file": file.name,
+                         "checkpoint_hash": digest,
                          "noise": setting.name, "corruption": setting.corruption, "strength": setting.strength, **r})
     return name, rows, policy, env_cfg
 
@@ -139,6 +140,12 @@ def write_tables(table: pa.Table, cfg: DistillEvalConfig, path_md: Path, path_cs
         if scan:
             parts.insert(1, f"Evaluated with the privileged height scan instead of depth: {', '.join(scan)} "
                             "(no depth noise reaches it: its noise-sweep rows are the same episodes).\n")
+    if "friction_cone" in table.column_names:  # each policy runs on its training env's physics
+        pyramid = sorted({m for m, c in zip(table["model"].to_pylist(), table["friction_cone"].to_pylist(),
+                                            strict=True) if c == "pyramidal"})
+        if pyramid:
+            parts.insert(1, f"Simulated with MuJoCo's pyramidal friction cone, as trained: {', '.join(pyramid)}; "
+                            "the other rows with the elliptic cone.\n")
     sections = [("table1_success", t1, [*types, "mean"]), ("table2", t2, ["target_near_ratio", "tracking_vel"]),
                 ("survival", t_surv, [*types, "mean"])]
     if "progress" in table.column_names:
