@@ -219,6 +219,8 @@ profiles:
       amp: {hidden_dims: [64, 32]}
       evaluation: {steps: 10, episodes: 1}
     # as cpu's teacher: the 12 leg joints, so the chain runs a 12-action teacher, student and harness
+    # The pyramidal cone (cpu keeps the elliptic): tests/test_distill_pipeline.py sees a teacher's physics reach
+    # its student and both evaluations.
     train@teacher:
       env: {action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"], friction_cone: pyramidal}
     evaluate:
@@ -301,16 +303,16 @@ profiles:
     # machine whose speed moved within the run. A teacher of 320 envs, not 384, timed 51:21 in all but fell to
     # 2 harness successes of 192 (30). Session 32 (the streamed harness, 180 episodes per run): 80:48 on a
     # machine 1.2-1.5x slower for the same teacher and distillation (train@teacher 3,223.7 s, distill 1,300.8
-    # s, distill_eval 289.1 s; distill_eval README, "More episodes for the same minutes"). Session 33: MuJoCo's
-    # pyramidal friction cone for the teacher (its student and both evaluations inherit it from its env), a
-    # 13-18% cheaper iteration (distill_eval README, "Pyramidal friction cones").
+    # s, distill_eval 289.1 s; distill_eval README, "More episodes for the same minutes"). Session 33: on
+    # MuJoCo's pyramidal friction cone (env.friction_cone) an iteration is 11-18% cheaper, but that teacher
+    # reached 2 harness successes of 180 (16 here), so the teacher stays on the elliptic cone (distill_eval
+    # README, "Pyramidal friction cones").
     train@teacher:
       iterations: 875
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
       symmetry: {augmentation: true, start_iteration: 725}
       env:
-        friction_cone: pyramidal
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}

@@ -62,7 +62,8 @@ def test_smoke_pipeline_trains_a_teacher_distils_a_student_and_evaluates_all_thr
     assert teacher_cfg["rsl_rl"]["obs_groups"]["actor"] == ["policy", "height_scan"]
     assert teacher_cfg["stage"]["env"]["depth"]["enabled"] is False
     assert teacher_cfg["rsl_rl"]["actor"]["scan_shape"] == [17, 11]
-    # as in cpu, the teacher trains on the pyramidal friction cone; its student and both evaluations inherit it
+    # smoke's teacher trains on the pyramidal friction cone (cpu's on the elliptic): its student and both
+    # evaluations inherit it
     assert teacher_cfg["stage"]["env"]["friction_cone"] == "pyramidal"
     student_cfg = json.loads((dst / "artifacts/distill/train_cfg.json").read_text())
     assert student_cfg["stage"]["env"]["friction_cone"] == "pyramidal"

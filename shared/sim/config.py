@@ -619,9 +619,10 @@ class EnvConfig:
     friction_cone: Literal["elliptic", "pyramidal"] = "elliptic"
     """MuJoCo's friction cone (``opt.cone``; shared.g1.mujoco_model sets elliptic, the exact Coulomb cone).
     ``pyramidal`` (MuJoCo's default) approximates it by 4 edges per foot contact and makes a physics step
-    of a walking G1 ~20% cheaper with the Newton solver (one mj_step on the cpu teacher's walking states:
-    98 against 127 us), a training iteration of the cpu teacher 13-18% (benchmarks/train_iteration.py);
-    the elliptic-trained teacher keeps its harness success under it (stages/distill_eval/README.md)."""
+    of a walking G1 ~23% cheaper with the Newton solver (one mj_step on the cpu teacher's walking states:
+    98 against 127 us), an iteration of the cpu teacher 11-18% (benchmarks/train_iteration.py); a teacher
+    trained on the elliptic cone keeps most of its harness success under it (stages/distill_eval/README.md,
+    "Pyramidal friction cones")."""
     torch_threads: int = 1
     """Torch intra-op threads inside env calls (restored after). MuJoCo's batch threads keep the
     cores busy between calls, and a second torch thread then stalls every parallel op (measured
