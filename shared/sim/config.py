@@ -621,8 +621,9 @@ class EnvConfig:
     ``pyramidal`` (MuJoCo's default) approximates it by 4 edges per foot contact and makes a physics step
     of a walking G1 ~23% cheaper with the Newton solver (one mj_step on the cpu teacher's walking states:
     98 against 127 us), an iteration of the cpu teacher 11-18% (benchmarks/train_iteration.py); a teacher
-    trained on the elliptic cone keeps most of its harness success under it (stages/distill_eval/README.md,
-    "Pyramidal friction cones")."""
+    trained on the elliptic cone keeps most of its harness success under it, but the cpu teacher trained on
+    the pyramidal one reached 2 of 180 (16-25 on the elliptic: stages/distill_eval/README.md, "Pyramidal
+    friction cones")."""
     torch_threads: int = 1
     """Torch intra-op threads inside env calls (restored after). MuJoCo's batch threads keep the
     cores busy between calls, and a second torch thread then stalls every parallel op (measured
