@@ -260,8 +260,12 @@ def _self_contact_excludes(body_collision: bool) -> tuple[tuple[str, str], ...]:
     return tuple(sorted(pairs))
 
 
+FRICTION_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
+"""``friction_cone`` name -> MuJoCo's opt.cone."""
+
+
 def _build(terrain: Heightfield | None, *, self_collision: bool, body_collision: bool, visual: bool,
-           excludes: tuple[tuple[str, str], ...]) -> mujoco.MjSpec:
+           excludes: tuple[tuple[str, str], ...], friction_cone: str = "elliptic") -> mujoco.MjSpec:
     if visual:
         # The URDF importer drops visuals at parse time unless told otherwise inside the URDF.
         text = urdf_path().read_text()
@@ -291,20 +295,17 @@ def _build(terrain: Heightfield | None, *, self_collision: bool, body_collision:
                              type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL)
     spec.option.timestep = SIM_DT
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    # Speed without a visible change in the dynamics (module docstring): the exact friction cone
-    # needs 3 constraint rows per foot contact instead of the pyramid's 4, a contact Jacobian row
+    # Speed without a visible change in the dynamics (module docstring): a contact Jacobian row
     # touches ~12 of the 35 dofs, and a standing or walking step converges in 1-4 iterations anyway.
-    spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+    # The exact (elliptic) cone by default: the pyramid makes a walking G1's step ~23% cheaper under
+    # Newton, but the cpu teacher trained on it walked far worse (EnvConfig.friction_cone).
+    spec.option.cone = FRICTION_CONES[friction_cone]
     spec.option.jacobian = mujoco.mjtJacobian.mjJAC_SPARSE
     spec.option.iterations = 10
     spec.option.ls_iterations = 20
     qpos = np.concatenate([[0.0, 0.0, DEFAULT_BASE_HEIGHT, 1.0, 0.0, 0.0, 0.0], DEFAULT_JOINT_POS])
     spec.add_key(name=KEYFRAME, qpos=qpos.tolist(), ctrl=DEFAULT_JOINT_POS.tolist())
     return spec
-
-
-FRICTION_CONES = {"elliptic": mujoco.mjtCone.mjCONE_ELLIPTIC, "pyramidal": mujoco.mjtCone.mjCONE_PYRAMIDAL}
-"""``friction_cone`` name -> MuJoCo's opt.cone."""
 
 
 def build_mujoco_spec(terrain: Heightfield | None = None, *, self_collision: bool = False,
@@ -322,10 +323,8 @@ def build_mujoco_spec(terrain: Heightfield | None = None, *, self_collision: boo
         raise ValueError(f"friction_cone: {friction_cone!r} is not one of {sorted(FRICTION_CONES)}")
     _check_terrain(terrain)
     excludes = _self_contact_excludes(body_collision) if self_collision else ()
-    spec = _build(terrain, self_collision=self_collision, body_collision=body_collision, visual=visual,
-                  excludes=excludes)
-    spec.option.cone = FRICTION_CONES[friction_cone]
-    return spec
+    return _build(terrain, self_collision=self_collision, body_collision=body_collision, visual=visual,
+                  excludes=excludes, friction_cone=friction_cone)
 
 
 def build_mujoco_model(terrain: Heightfield | None = None, *, self_collision: bool = False,

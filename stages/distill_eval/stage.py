@@ -33,6 +33,7 @@ from shared.evaluation.policies import (
 )
 from shared.heightfield import Heightfield
 from shared.pipeline.context import StageContext
+from shared.sim import EnvConfig
 from stages.distill_eval import plots, tables
 from stages.distill_eval.config import DistillEvalConfig, PolicySpec
 from stages.distill_eval.recording import record_rollouts, render_model, write_video
@@ -100,7 +101,7 @@ def evaluate_policy(spec: PolicySpec, file: Path, cfg: DistillEvalConfig, terrai
             run.env.close()
         for r in recs:
             rows.append({"model": name, "ablation": spec.ablation, "perception": perception,
-                         "friction_cone": env_cfg.get("friction_cone", "elliptic"), "policy_file": file.name,
+                         "friction_cone": env_cfg.get("friction_cone", EnvConfig.friction_cone), "policy_file": file.name,
                          "checkpoint_hash": digest,
                          "noise": setting.name, "corruption": setting.corruption, "strength": setting.strength, **r})
     return name, rows, policy, env_cfg
