@@ -326,12 +326,16 @@ profiles:
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
     # distill: 256 envs x 24 steps, ~3.3 s per iteration on 2 cores; p anneals from 1 to 0 over the first 80.
-    # 300 iterations: the student of the teacher that stops reached 7 goals of 108 at 200 (the teacher 39),
-    # 31 at 300 (distill_eval README, "Stops in the teacher's training").
+    # An optimiser step per rollout step (gradient_length 1, 24 per iteration, not 6): the same forward and
+    # backward work, and the behaviour loss reaches at 200 iterations what 4 steps per update reached at
+    # 250-300; the student at 200 gave 22 harness successes of 180 (flat 11 / 60, rough 1 / 48, slope
+    # 18 / 48), the 300-iteration student of gradient_length 4 20 (7 / 1 / 19), its 200-iteration one 15
+    # (distill_eval README, "One optimiser step per rollout step").
     distill:
-      iterations: 300
+      iterations: 200
       num_envs: 256
       num_steps_per_env: 24
+      gradient_length: 1
       save_interval: 50
       teacher_prob: {anneal_iterations: 80}
     # teacher, student and parkourformer (if built), 3 noise settings each; the teacher renders no depth, so
