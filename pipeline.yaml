@@ -326,13 +326,14 @@ profiles:
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
     # distill: 256 envs x 24 steps, ~3.3 s per iteration on 2 cores; p anneals from 1 to 0 over the first 80.
-    # An optimiser step per rollout step (gradient_length 1, 24 per iteration, not 6): the same forward and
-    # backward work, and the behaviour loss reaches at 200 iterations what 4 steps per update reached at
-    # 250-300; the student at 200 gave 22 harness successes of 180 (flat 11 / 60, rough 1 / 48, slope
-    # 18 / 48), the 300-iteration student of gradient_length 4 20 (7 / 1 / 19), its 200-iteration one 15
-    # (distill_eval README, "One optimiser step per rollout step").
+    # One optimiser step per rollout step (gradient_length 1: 24 per iteration, not 4's 6): the same forward
+    # and backward work, a behaviour loss at 150 what 4 reached at ~250 (both ~0.03 by 280), and the student of session 32's teacher
+    # at 300 gave 23 harness successes of 180 (flat 13 / 60, rough 1 / 48, slope 20 / 48; gradient_length
+    # 4's: 20, 7 / 1 / 19). 200 iterations are not enough: the timed session-34 run's student (model_199)
+    # fell to 10 / 48 on slope against the teacher's 13, the next update's (model_200) gave 18 (distill_eval
+    # README, "One optimiser step per rollout step").
     distill:
-      iterations: 200
+      iterations: 300
       num_envs: 256
       num_steps_per_env: 24
       gradient_length: 1

@@ -71,7 +71,9 @@ class DistillConfig:
     learning_rate: float = 1e-3
     num_learning_epochs: int = 1
     gradient_length: int = 4
-    """Rollout steps (each [num_envs] states) per optimiser step; must divide epochs x num_steps_per_env."""
+    """Rollout steps (each [num_envs] states) per optimiser step; must divide epochs x num_steps_per_env.
+    The cpu profile takes 1: the same work per iteration, 4x the optimiser steps, and a behaviour loss at
+    150 iterations that 4 reached at ~250 (stages/distill_eval/README.md)."""
     max_grad_norm: float = 1.0
     prediction_loss_coef: float = 0.1
     """Weight of the auxiliary loss of the student's prediction head against the real future AMP states
