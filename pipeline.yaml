@@ -306,7 +306,9 @@ profiles:
     # s, distill_eval 289.1 s; distill_eval README, "More episodes for the same minutes"). Session 33: on
     # MuJoCo's pyramidal friction cone (env.friction_cone) an iteration is 11-18% cheaper, but that teacher
     # reached 2 harness successes of 180 (16 here), so the teacher stays on the elliptic cone (distill_eval
-    # README, "Pyramidal friction cones").
+    # README, "Pyramidal friction cones"). Session 34: 74:57 with a 200-iteration distillation (train@teacher
+    # 3,218.6 s, the same teacher bit for bit; distill 964.1 s; distill_eval 280.9 s) on a machine as slow as
+    # session 32's; distill is back at 300 iterations (below).
     train@teacher:
       iterations: 875
       save_interval: 50
