@@ -71,11 +71,11 @@ class RecordingEnv(VecEnv):
 
 
 def make_runner(env: RecordingEnv, teacher_prob: dict, steps: int = 4, log_dir: str | None = None,
-                prediction_loss_coef: float = 0.1) -> StudentRunner:
+                prediction_loss_coef: float = 0.1, gradient_length: int = 2) -> StudentRunner:
     torch.manual_seed(0)
     cfg = {"num_steps_per_env": steps, "save_interval": 100,
            "obs_groups": {"student": ["policy", "depth"], "teacher": ["policy", "height_scan"]},
-           "algorithm": {"class_name": "stages.distill_eval.dagger:DAgger", "gradient_length": 2,
+           "algorithm": {"class_name": "stages.distill_eval.dagger:DAgger", "gradient_length": gradient_length,
                          "learning_rate": 1e-3, "max_grad_norm": 1.0, "teacher_prob": teacher_prob,
                          "prediction_loss_coef": prediction_loss_coef, "seed": 0},
            "student": dict(TINY_STUDENT), "teacher": dict(TEACHER), "multi_gpu": None, "check_for_nan": True}
@@ -130,6 +130,38 @@ def test_dagger_teacher_labels_every_state_and_the_student_steps_the_env():
     losses = runner.alg.update()
     assert losses["behavior"] > 0 and losses["teacher_prob"] == 0.0 and losses["teacher_acted_fraction"] == 0.0
     assert {"action_gap_flat", "action_gap_rough", "action_gap_slope", "prediction"} <= set(losses)
+
+
+@pytest.mark.parametrize("gradient_length", [1, 2, 4])
+def test_dagger_takes_an_optimiser_step_every_gradient_length_steps(gradient_length):
+    env = RecordingEnv(6)
+    runner = make_runner(env, {"start": 0.0, "end": 0.0, "anneal_iterations": 0}, gradient_length=gradient_length)
+    rollout(runner, env, 4)
+    alg = runner.alg
+    obs = alg.storage.observations[:gradient_length].clone()  # [k, N] the states of the first optimiser step
+    labels = alg.storage.privileged_actions[:gradient_length].clone()
+    before = {k: v.detach().clone() for k, v in alg.student.named_parameters()}
+    grads, orig_step = [], alg.optimizer.step
+
+    def step(*a, **k):
+        grads.append({n: p.grad.clone() for n, p in alg.student.named_parameters() if p.grad is not None})
+        return orig_step(*a, **k)
+
+    alg.optimizer.step = step
+    alg.prediction_loss_coef, alg.predicts = 0.0, False  # the action loss alone, to recompute it here
+    alg.update()
+    assert len(grads) == 4 // gradient_length
+    # the first step's gradient is that of the summed per-step losses of its k states, clipped at 1.0
+    fresh = make_runner(RecordingEnv(6), {"start": 0.0, "end": 0.0, "anneal_iterations": 0})
+    fresh.alg.student.load_state_dict(before, strict=False)
+    loss = sum(torch.nn.functional.mse_loss(fresh.alg.student(obs[t]), labels[t]) for t in range(gradient_length))
+    loss.backward()
+    params = [p for p in fresh.alg.student.parameters() if p.grad is not None]
+    torch.nn.utils.clip_grad_norm_(params, 1.0)
+    expected = {n: p.grad for n, p in fresh.alg.student.named_parameters() if p.grad is not None}
+    assert expected.keys() == grads[0].keys()
+    for n in expected:
+        torch.testing.assert_close(grads[0][n], expected[n], rtol=1e-4, atol=1e-6)
 
 
 def test_dagger_with_p_the_teacher_acts_with_probability_p():
