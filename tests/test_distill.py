@@ -8,6 +8,8 @@ the student's ONNX export matches torch; a teacher of another observation layout
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -140,7 +142,7 @@ def test_dagger_takes_an_optimiser_step_every_gradient_length_steps(gradient_len
     alg = runner.alg
     obs = alg.storage.observations[:gradient_length].clone()  # [k, N] the states of the first optimiser step
     labels = alg.storage.privileged_actions[:gradient_length].clone()
-    before = {k: v.detach().clone() for k, v in alg.student.named_parameters()}
+    reference = copy.deepcopy(alg.student)  # the student before the update, normaliser included
     grads, orig_step = [], alg.optimizer.step
 
     def step(*a, **k):
@@ -152,13 +154,10 @@ def test_dagger_takes_an_optimiser_step_every_gradient_length_steps(gradient_len
     alg.update()
     assert len(grads) == 4 // gradient_length
     # the first step's gradient is that of the summed per-step losses of its k states, clipped at 1.0
-    fresh = make_runner(RecordingEnv(6), {"start": 0.0, "end": 0.0, "anneal_iterations": 0})
-    fresh.alg.student.load_state_dict(before, strict=False)
-    loss = sum(torch.nn.functional.mse_loss(fresh.alg.student(obs[t]), labels[t]) for t in range(gradient_length))
+    loss = sum(torch.nn.functional.mse_loss(reference(obs[t]), labels[t]) for t in range(gradient_length))
     loss.backward()
-    params = [p for p in fresh.alg.student.parameters() if p.grad is not None]
-    torch.nn.utils.clip_grad_norm_(params, 1.0)
-    expected = {n: p.grad for n, p in fresh.alg.student.named_parameters() if p.grad is not None}
+    torch.nn.utils.clip_grad_norm_(reference.parameters(), 1.0)
+    expected = {n: p.grad for n, p in reference.named_parameters() if p.grad is not None}
     assert expected.keys() == grads[0].keys()
     for n in expected:
         torch.testing.assert_close(grads[0][n], expected[n], rtol=1e-4, atol=1e-6)
