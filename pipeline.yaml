@@ -310,11 +310,10 @@ profiles:
     # 3,218.6 s, the same teacher bit for bit; distill 964.1 s; distill_eval 280.9 s) on a machine as slow as
     # session 32's; distill is back at 300 iterations (below).
     train@teacher:
-      iterations: 700
+      iterations: 875
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
-      symmetry: {augmentation: true, start_iteration: 580}
-      ppo: {num_mini_batches: 6}
+      symmetry: {augmentation: true, start_iteration: 725}
       env:
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
@@ -324,7 +323,7 @@ profiles:
       model:
         init_noise_std: 0.5
         max_noise_std: 0.5
-        noise_std_schedule: [[480, 0.5], [700, 0.25]]
+        noise_std_schedule: [[600, 0.5], [875, 0.25]]
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
@@ -337,7 +336,7 @@ profiles:
     # README, "One optimiser step per rollout step").
     distill:
       iterations: 300
-      num_envs: 128
+      num_envs: 256
       num_steps_per_env: 24
       gradient_length: 1
       save_interval: 50
