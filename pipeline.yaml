@@ -308,7 +308,9 @@ profiles:
     # reached 2 harness successes of 180 (16 here), so the teacher stays on the elliptic cone (distill_eval
     # README, "Pyramidal friction cones"). Session 34: 74:57 with a 200-iteration distillation (train@teacher
     # 3,218.6 s, the same teacher bit for bit; distill 964.1 s; distill_eval 280.9 s) on a machine as slow as
-    # session 32's; distill is back at 300 iterations (below).
+    # session 32's; distill is back at 300 iterations (below). Session 35: 6 PPO minibatches and 700 iterations
+    # gave a cheaper teacher with more harness successes (23 of 180) and, with a 128-env distill, a 63:19 chain
+    # whose student fell to 70-80% of it on slope (distill_eval README, "Six PPO minibatches"), so not kept.
     train@teacher:
       iterations: 875
       save_interval: 50
