@@ -329,13 +329,14 @@ profiles:
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
-    # distill: 256 envs x 24 steps, ~3.3 s per iteration on 2 cores; p anneals from 1 to 0 over the first 80.
-    # One optimiser step per rollout step (gradient_length 1: 24 per iteration, not 4's 6): the same forward
-    # and backward work, a behaviour loss at 150 what 4 reached at ~250 (both ~0.03 by 280), and the student
-    # of session 32's teacher at 300 gave 23 harness successes of 180 (flat 13 / 60, rough 1 / 48, slope
-    # 20 / 48; gradient_length 4's: 20, 7 / 1 / 19). 200 iterations are not enough: the timed session-34 run's student (model_199)
-    # fell to 10 / 48 on slope against the teacher's 13, the next update's (model_200) gave 18 (distill_eval
-    # README, "One optimiser step per rollout step").
+    # distill: 256 envs x 24 steps, 3.6-4.9 s per iteration on 2 cores (benchmarks/distill_iteration.py, sessions
+    # 34-35); p anneals from 1 to 0 over the first 80. One optimiser step per rollout step (gradient_length 1: 24
+    # per iteration, not 4's 6): the same forward and backward work, a behaviour loss at 150 what 4 reached at
+    # ~250 (both ~0.03 by 280), and the student of session 32's teacher at 300 gave 23 harness successes of 180
+    # (flat 13 / 60, rough 1 / 48, slope 20 / 48; gradient_length 4's: 20, 7 / 1 / 19). 200 iterations are not
+    # enough (the timed session-34 run's model_199: 10 / 48 on slope against the teacher's 13; model_200: 18),
+    # nor are 128 envs (7-10 of 180 on the same teacher; distill_eval README, "One optimiser step per rollout
+    # step", "Six PPO minibatches").
     distill:
       iterations: 300
       num_envs: 256
