@@ -340,7 +340,7 @@ profiles:
     # nor are 128 envs (7-10 of 180 on the same teacher; distill_eval README, "One optimiser step per rollout
     # step", "Six PPO minibatches").
     distill:
-      iterations: 400
+      iterations: 300
       num_envs: 256
       num_steps_per_env: 24
       gradient_length: 1
