@@ -312,13 +312,11 @@ profiles:
     # gave a cheaper teacher with more harness successes (23 of 180) and, with a 128-env distill, a 63:19 chain
     # whose student fell to 70-80% of it on slope (distill_eval README, "Six PPO minibatches"), so not kept.
     train@teacher:
-      iterations: 680
+      iterations: 875
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
-      symmetry: {augmentation: true, start_iteration: 560}
-      ppo: {num_mini_batches: 6}
+      symmetry: {augmentation: true, start_iteration: 725}
       env:
-        num_envs: 256
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
@@ -327,7 +325,7 @@ profiles:
       model:
         init_noise_std: 0.5
         max_noise_std: 0.5
-        noise_std_schedule: [[460, 0.5], [680, 0.25]]
+        noise_std_schedule: [[600, 0.5], [875, 0.25]]
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
