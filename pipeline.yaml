@@ -313,7 +313,8 @@ profiles:
     # whose student fell to 70-80% of it on slope (distill_eval README, "Six PPO minibatches"), so not kept.
     # Session 36: 256 envs with 6 minibatches, 680 iterations: 1,563.2 s, chains of 50:34 (distill 300) and
     # 58:52 (distill 400) on the slow machine, a teacher at 15 of 180 and students at 4-20 of 180 per
-    # setting, missing the ratio (distill_eval README, "A 256-env teacher"), so not kept either.
+    # setting, 64% of it on slope with 144 episodes per type (distill_eval README, "A 256-env teacher"),
+    # so not kept either.
     train@teacher:
       iterations: 875
       save_interval: 50
