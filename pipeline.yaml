@@ -281,8 +281,9 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
-    # `--to distill_eval` (teacher + student + evaluation) is sized for <= 60 min on a quiet 2-core machine;
-    # from a fresh clone it does not train train@parkourformer (an optional dep) and evaluates two policies.
+    # `--to distill_eval` (teacher + student + evaluation) aims at <= 60 min on a quiet 2-core machine and takes
+    # more (70:56 in session 37, below). From a fresh clone it does not train train@parkourformer (an optional
+    # dep) and evaluates two policies.
     # train@teacher: cpu_long's gait clock and reference cycle, actor and critic [256, 128, 64] with a small scan
     # CNN, no AMP (DAgger distils actions, not style), the 12 leg joints, episodes ending at 0.6 rad of tilt
     # or 0.6 m of pelvis height (the evaluations judge falls at 1.0 rad / 0.5 m) (distill_eval README, "A
@@ -314,7 +315,10 @@ profiles:
     # Session 36: 256 envs with 6 minibatches, 680 iterations: 1,563.2 s, chains of 50:34 (distill 300) and
     # 58:52 (distill 400) on the slow machine, a teacher at 15 of 180 and students at 4-20 of 180 per
     # setting, 64% of it on slope with 144 episodes per type (distill_eval README, "A 256-env teacher"),
-    # so not kept either.
+    # so not kept either. Session 37, this profile on a machine at session 31's benchmark speed: 70:56 in
+    # all (train@teacher 2,831.4 s, distill 1,124.7 s, distill_eval 273.4 s), the outputs bit-identical
+    # to sessions 32 and 34; its student holds the ratio on 144 episodes per type, a seed-1 distillation's
+    # does not (distill_eval README, "The committed chain timed, and the distillation's seed").
     train@teacher:
       iterations: 875
       save_interval: 50
