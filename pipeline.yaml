@@ -317,8 +317,8 @@ profiles:
     # setting, 64% of it on slope with 144 episodes per type (distill_eval README, "A 256-env teacher"),
     # so not kept either. Session 37, this profile on a machine at session 31's benchmark speed: 70:56 in
     # all (train@teacher 2,831.4 s, distill 1,124.7 s, distill_eval 273.4 s), the outputs bit-identical
-    # to sessions 32 and 34; its student holds the ratio on 144 episodes per type, a seed-1 distillation's
-    # does not (distill_eval README, "The committed chain timed, and the distillation's seed").
+    # to sessions 32 and 34; its student holds the ratio on 144 episodes per type, seed-1 and seed-2
+    # distillations' do not (distill_eval README, "The committed chain timed, and the distillation's seed").
     train@teacher:
       iterations: 875
       save_interval: 50
