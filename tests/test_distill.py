@@ -73,13 +73,15 @@ class RecordingEnv(VecEnv):
 
 
 def make_runner(env: RecordingEnv, teacher_prob: dict, steps: int = 4, log_dir: str | None = None,
-                prediction_loss_coef: float = 0.1, gradient_length: int = 2) -> StudentRunner:
+                prediction_loss_coef: float = 0.1, gradient_length: int = 2,
+                learning_rate_schedule: list | None = None) -> StudentRunner:
     torch.manual_seed(0)
     cfg = {"num_steps_per_env": steps, "save_interval": 100,
            "obs_groups": {"student": ["policy", "depth"], "teacher": ["policy", "height_scan"]},
            "algorithm": {"class_name": "stages.distill_eval.dagger:DAgger", "gradient_length": gradient_length,
                          "learning_rate": 1e-3, "max_grad_norm": 1.0, "teacher_prob": teacher_prob,
-                         "prediction_loss_coef": prediction_loss_coef, "seed": 0},
+                         "prediction_loss_coef": prediction_loss_coef, "seed": 0,
+                         "learning_rate_schedule": learning_rate_schedule},
            "student": dict(TINY_STUDENT), "teacher": dict(TEACHER), "multi_gpu": None, "check_for_nan": True}
     runner = StudentRunner(env, cfg, log_dir=log_dir, device="cpu")
     runner.alg.teacher_loaded = True  # a fresh teacher: the tests check who acts and who labels, not skill
@@ -196,6 +198,32 @@ def test_teacher_probability_anneals_as_configured():
     assert seen[0][1] == 1.0 and seen[2][1] == 0.0 and 0.3 < seen[1][1] < 0.7  # 128 draws at p = 0.5
 
 
+def test_the_learning_rate_follows_its_schedule_per_update():
+    env = RecordingEnv(8)
+    runner = make_runner(env, {"start": 0.0, "end": 0.0, "anneal_iterations": 0},
+                         learning_rate_schedule=[[1, 1e-3], [3, 1e-4]])
+    alg, stepped = runner.alg, []
+    orig_step = alg.optimizer.step
+
+    def step(*a, **k):
+        stepped.append(alg.optimizer.param_groups[0]["lr"])
+        return orig_step(*a, **k)
+
+    alg.optimizer.step = step
+    for _ in range(5):
+        rollout(runner, env, 4)
+        alg.update()
+    # held at the first point, linear between the points, held after the last; 2 optimiser steps per update
+    expected = [1e-3, 1e-3, 5.5e-4, 1e-4, 1e-4]
+    assert stepped == pytest.approx([lr for lr in expected for _ in range(2)])
+    assert alg.learning_rate == pytest.approx(1e-4)  # what rsl-rl's runner logs
+    # without a schedule the constant rate stays
+    plain = make_runner(RecordingEnv(8), {"start": 0.0, "end": 0.0, "anneal_iterations": 0})
+    rollout(plain, plain.env, 4)
+    plain.alg.update()
+    assert plain.alg.optimizer.param_groups[0]["lr"] == 1e-3
+
+
 def test_resume_from_a_student_checkpoint(tmp_path):
     env = RecordingEnv(8)
     runner = make_runner(env, {"start": 1.0, "end": 0.0, "anneal_iterations": 4}, log_dir=str(tmp_path))
@@ -281,6 +309,10 @@ def test_distill_config_refuses_bad_values():
         DistillConfig(depth=DepthConfig(enabled=False))
     with pytest.raises(Exception, match="teacher"):
         DistillConfig(teacher="/abs/teacher.pt")
+    with pytest.raises(Exception, match="learning_rate_schedule"):
+        DistillConfig(learning_rate_schedule=((300, 1e-3), (200, 1e-4)))
+    with pytest.raises(Exception, match="learning_rate_schedule"):
+        DistillConfig(learning_rate_schedule=((200, 1e-3), (300, 0.0)))
 
 
 # ------------------------------------------------------------------ multi-GPU reduction (gloo on CPU)

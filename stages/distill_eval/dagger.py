@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
+import numpy as np
 import torch
 import torch.nn as nn
 from rsl_rl.algorithms import Distillation
@@ -37,8 +38,12 @@ class DAgger(Distillation):
     """rsl-rl Distillation with the teacher-action probability p, the prediction loss and per-terrain gaps."""
 
     def __init__(self, student: nn.Module, teacher: nn.Module, storage, teacher_prob: dict | None = None,
-                 prediction_loss_coef: float = 0.0, seed: int = 0, **kwargs) -> None:
+                 prediction_loss_coef: float = 0.0, seed: int = 0,
+                 learning_rate_schedule: list | None = None, **kwargs) -> None:
         super().__init__(student, teacher, storage, **kwargs)
+        self.base_learning_rate = float(self.learning_rate)
+        self.lr_points = tuple((int(i), float(lr)) for i, lr in learning_rate_schedule or ())
+        """[(iteration, lr), ...] piecewise-linear (empty: rsl-rl's constant ``learning_rate``)."""
         self.schedule = TeacherProbSchedule(**(teacher_prob or {}))
         self.prediction_loss_coef = prediction_loss_coef
         self.predicts = prediction_loss_coef > 0 and bool(getattr(student, "predicts_future", False))
@@ -63,6 +68,14 @@ class DAgger(Distillation):
     def teacher_prob(self) -> float:
         """p of the current iteration."""
         return self.schedule.at(self.iteration)
+
+    @property
+    def scheduled_learning_rate(self) -> float:
+        """The optimiser's learning rate for the current iteration's update."""
+        if not self.lr_points:
+            return self.base_learning_rate
+        its, lrs = zip(*self.lr_points, strict=True)
+        return float(np.interp(self.iteration, its, lrs))
 
     def act(self, obs: TensorDict) -> torch.Tensor:
         """Student samples, teacher labels; the executed action is the teacher's with probability p."""
@@ -101,6 +114,10 @@ class DAgger(Distillation):
         """Action loss (+ c_pred L_pred) over the stored steps, rsl-rl's gradient accumulation and clipping."""
         self.num_updates += 1
         steps = self.storage.num_transitions_per_env
+        lr = self.scheduled_learning_rate
+        for group in self.optimizer.param_groups:
+            group["lr"] = lr
+        self.learning_rate = lr  # rsl-rl's runner logs it (Loss/learning_rate), as PPO's adaptive rate
         if self.predicts:
             targets, mask = prediction_targets(self.next_amp, self.storage.dones.squeeze(-1))  # [T, N, 2, 67], [T, N, 2]
         sums = {"behavior": 0.0, "prediction": 0.0}

@@ -69,6 +69,10 @@ class DistillConfig:
     loss: Literal["mse", "huber"] = "mse"
     """Action loss of student mean vs teacher mean."""
     learning_rate: float = 1e-3
+    learning_rate_schedule: tuple[tuple[int, float], ...] | None = None
+    """[[iteration, lr], ...]: the optimiser's learning rate by DAgger iteration, piecewise-linear and held
+    beyond its first and last points (none: ``learning_rate`` throughout). E.g. [[200, 1e-3], [300, 1e-4]]
+    lowers the step size over the last 100 iterations, so the final student is not one sample of a swing."""
     num_learning_epochs: int = 1
     gradient_length: int = 4
     """Rollout steps (each [num_envs] states) per optimiser step; must divide epochs x num_steps_per_env.
@@ -89,6 +93,13 @@ class DistillConfig:
         require(self.save_interval >= 1, "save_interval", "must be >= 1")
         require(self.num_envs >= 1, "num_envs", "must be >= 1")
         require(self.learning_rate > 0, "learning_rate", "must be > 0")
+        if self.learning_rate_schedule is not None:  # the typed build has made it ((int, float), ...)
+            pts = self.learning_rate_schedule
+            require(len(pts) >= 1, "learning_rate_schedule", "expected at least one [iteration, lr] point")
+            its = [i for i, _ in pts]
+            require(all(i >= 0 for i in its) and its == sorted(its), "learning_rate_schedule",
+                    f"iterations must be >= 0 and non-decreasing, got {its}")
+            require(all(lr > 0 for _, lr in pts), "learning_rate_schedule", f"every lr must be > 0, got {list(pts)}")
         require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
         require(self.gradient_length >= 1 and (self.num_learning_epochs * self.num_steps_per_env)
                 % self.gradient_length == 0, "gradient_length",
