@@ -289,11 +289,11 @@ profiles:
     # or 0.6 m of pelvis height (the evaluations judge falls at 1.0 rad / 0.5 m) (distill_eval README, "A
     # cheaper teacher iteration", "Fewer driven joints"); R1's rewards (velocity_progress 2.0, heading rate
     # 3.0, yaw 0.5, alive 3), which walk to goals where the earlier profile stood (distill_eval README,
-    # "R1"); the action std held at 0.5, then lowered to 0.25 over 600-875 (train README, "The action std":
+    # "R1"); the action std held at 0.5, then lowered to 0.25 over 460-680 (train README, "The action std":
     # +60% goals reached on R1's resume); stepping in place at amplitude 0.5 under a stand command; a
     # quarter of the velocity resamples (every 5-10 s) a stop, since the harness's goal mode stops at the
     # goal and 33 of E1's 37 arrivals then fell (distill_eval README, "Stops in the teacher's training":
-    # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 150 iterations; and only
+    # harness successes 2 -> 7, goals 29 -> 39 of 108); the mirror for the last 120 iterations; and only
     # the two types the distill bar reads (rows 0-2 of rough_ground and climb_slope, row 0 flat): on all
     # nine the teacher's walk fell too often to keep 14 s of walking on after its goal (distill_eval
     # README, "The teacher on the bar's terrain": harness successes 16 -> 30 of 192, its student's 5 -> 51).
@@ -319,12 +319,18 @@ profiles:
     # all (train@teacher 2,831.4 s, distill 1,124.7 s, distill_eval 273.4 s), the outputs bit-identical
     # to sessions 32 and 34; its student holds the ratio on 144 episodes per type, seed-1 and seed-2
     # distillations' do not (distill_eval README, "The committed chain timed, and the distillation's seed").
+    # Session 38: session 36's 256-env teacher (256 envs, 6 PPO minibatches, 680 iterations, the std lowered
+    # over 460-680, the mirror from 560) with the distillation's learning rate lowered over its last 150
+    # iterations: its students hold the ratio over three seeds on 144 episodes per type (distill_eval
+    # README, "A learning rate that decays").
     train@teacher:
-      iterations: 875
+      iterations: 680
       save_interval: 50
       terrain_types: [rough_ground, climb_slope]
-      symmetry: {augmentation: true, start_iteration: 725}
+      symmetry: {augmentation: true, start_iteration: 560}
+      ppo: {num_mini_batches: 6}
       env:
+        num_envs: 256
         action_joints: [".*_hip_.*", ".*_knee_joint", ".*_ankle_.*"]
         terminations: {max_tilt: 0.6, min_base_height: 0.6}
         gait: {clock: true, period_s: 1.0, stance_fraction: 0.6, reference_clip: walk_1.0, stand_amplitude: 0.5}
@@ -333,7 +339,7 @@ profiles:
       model:
         init_noise_std: 0.5
         max_noise_std: 0.5
-        noise_std_schedule: [[600, 0.5], [875, 0.25]]
+        noise_std_schedule: [[460, 0.5], [680, 0.25]]
         actor_kwargs: {hidden_dims: [256, 128, 64], depth_encoder_cfg: {channels: [8, 16], strides: [2, 2]}}
         critic_hidden_dims: [256, 128, 64]
       amp: {enabled: false}
@@ -345,11 +351,16 @@ profiles:
     # enough (the timed session-34 run's model_199: 10 / 48 on slope against the teacher's 13; model_200: 18),
     # nor are 128 envs (7-10 of 180 on the same teacher; distill_eval README, "One optimiser step per rollout
     # step", "Six PPO minibatches").
+    # The learning rate held at 1e-3 to 150, then lowered linearly to 1e-4 at 300: the final student is no
+    # longer one sample of the checkpoint-to-checkpoint swing (seeds 1 and 2 of session 32's teacher: 24
+    # and 30 harness successes of 372 at a constant rate, 59 and 63 with it; behaviour loss 0.035 -> 0.016;
+    # distill_eval README, "A learning rate that decays").
     distill:
       iterations: 300
       num_envs: 256
       num_steps_per_env: 24
       gradient_length: 1
+      learning_rate_schedule: [[150, 0.001], [300, 0.0001]]
       save_interval: 50
       teacher_prob: {anneal_iterations: 80}
     # teacher, student and parkourformer (if built), 3 noise settings each; the teacher renders no depth, so
@@ -358,8 +369,10 @@ profiles:
     # the other seven): 180 episodes per run, which stream through the 108 env slots in 49 s for session 31's
     # 320-env student (the waves took 57 s for the 108 episodes of 4 per cell; distill_eval README, "More
     # episodes for the same minutes").
+    # Since session 38, 48 per cell on those two types (144 per type, 372 episodes per run, ~+3 min): at
+    # 5-15% success 16 per cell put the rough ratio on one or two of the teacher's episodes.
     distill_eval:
-      protocol: {episodes: 4, type_episodes: {rough_ground: 16, climb_slope: 16}, rows: [0, 1, 2], num_envs: 108}
+      protocol: {episodes: 4, type_episodes: {rough_ground: 48, climb_slope: 48}, rows: [0, 1, 2], num_envs: 108}
       noise: [clean, train, "latency:100"]
       record_s: 4.0
     # the cpu distill_eval protocol (rows 0-2, 4 episodes per cell) for all eight instances
