@@ -281,8 +281,9 @@ profiles:
       noise: [clean, train, "gaussian:0.05", "dropout:0.1", "edge:0.6", "latency:100", "frozen:0.3", "blur:2",
               "pose:2", "stereo:0.02"]
       record_s: 4.0
-    # `--to distill_eval` (teacher + student + evaluation) aims at <= 60 min on a quiet 2-core machine and takes
-    # more (70:56 in session 37, below). From a fresh clone it does not train train@parkourformer (an optional
+    # `--to distill_eval` (teacher + student + evaluation) aims at <= 60 min on a quiet 2-core machine: 55:17 in
+    # session 38 (train@teacher 1,619.3 s, distill 1,241.8 s, distill_eval 427.1 s; 70:56 for session 37's
+    # profile, below). From a fresh clone it does not train train@parkourformer (an optional
     # dep) and evaluates two policies.
     # train@teacher: cpu_long's gait clock and reference cycle, actor and critic [256, 128, 64] with a small scan
     # CNN, no AMP (DAgger distils actions, not style), the 12 leg joints, episodes ending at 0.6 rad of tilt
@@ -315,14 +316,15 @@ profiles:
     # Session 36: 256 envs with 6 minibatches, 680 iterations: 1,563.2 s, chains of 50:34 (distill 300) and
     # 58:52 (distill 400) on the slow machine, a teacher at 15 of 180 and students at 4-20 of 180 per
     # setting, 64% of it on slope with 144 episodes per type (distill_eval README, "A 256-env teacher"),
-    # so not kept either. Session 37, this profile on a machine at session 31's benchmark speed: 70:56 in
+    # so not kept either. Session 37, the profile then (session 32's teacher) on a machine at session 31's benchmark speed: 70:56 in
     # all (train@teacher 2,831.4 s, distill 1,124.7 s, distill_eval 273.4 s), the outputs bit-identical
     # to sessions 32 and 34; its student holds the ratio on 144 episodes per type, seed-1 and seed-2
     # distillations' do not (distill_eval README, "The committed chain timed, and the distillation's seed").
     # Session 38: session 36's 256-env teacher (256 envs, 6 PPO minibatches, 680 iterations, the std lowered
     # over 460-680, the mirror from 560) with the distillation's learning rate lowered over its last 150
-    # iterations: its students hold the ratio over three seeds on 144 episodes per type (distill_eval
-    # README, "A learning rate that decays").
+    # iterations: with 144 episodes per type its students of three seeds reach 110-135% of it on flat and
+    # 109-124% on slope, and 56-89% on rough, where the teacher succeeds 9 times (distill_eval README, "A
+    # learning rate that decays").
     train@teacher:
       iterations: 680
       save_interval: 50

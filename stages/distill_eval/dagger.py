@@ -10,8 +10,10 @@ and per update, over the stored [T, N] states::
 
     L = loss(μ_S(o_t), a_T,t) + c_pred * L_pred(ŝ_{t+1:t+2}, s_{t+1:t+2})
 
-L_pred is the masked MSE of the student's prediction head against the real future AMP states of the
-rollout (``extras["amp_terminal"]``, masked past an episode end: shared/future_targets.py).
+with the optimiser's rate at ``learning_rate_schedule``'s value for the iteration (piecewise-linear;
+constant without one). L_pred is the masked MSE of the student's prediction head against the real
+future AMP states of the rollout (``extras["amp_terminal"]``, masked past an episode end:
+shared/future_targets.py).
 
 What is subclassed and why: rsl-rl's ``act`` always steps the student (no p mix) and its ``update``
 has no hook for a second loss, so both are overridden; construction, storage, optimiser, loading
