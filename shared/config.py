@@ -28,6 +28,16 @@ def require(cond: bool, key: str, message: str) -> None:
         raise ConfigError(f"{key}: {message}")
 
 
+def require_schedule(points: Any, key: str, value: str) -> None:
+    """Raise ``ConfigError`` for ``key`` unless ``points`` is a piecewise-linear schedule: at least one
+    [iteration, ``value``] pair, iterations >= 0 and non-decreasing, every value > 0."""
+    require(len(points) >= 1, key, f"expected at least one [iteration, {value}] point")
+    its = [i for i, _ in points]
+    require(all(i >= 0 for i in its) and its == sorted(its), key,
+            f"iterations must be >= 0 and non-decreasing, got {its}")
+    require(all(v > 0 for _, v in points), key, f"every {value} must be > 0, got {list(points)}")
+
+
 def _type_name(tp: Any) -> str:
     if isinstance(tp, type):
         return tp.__name__

@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 from pathlib import PurePosixPath
 from typing import Any, Literal
 
-from shared.config import require
+from shared.config import require, require_schedule
 from shared.sim.config import DepthConfig
 
 
@@ -94,12 +94,7 @@ class DistillConfig:
         require(self.num_envs >= 1, "num_envs", "must be >= 1")
         require(self.learning_rate > 0, "learning_rate", "must be > 0")
         if self.learning_rate_schedule is not None:  # the typed build has made it ((int, float), ...)
-            pts = self.learning_rate_schedule
-            require(len(pts) >= 1, "learning_rate_schedule", "expected at least one [iteration, lr] point")
-            its = [i for i, _ in pts]
-            require(all(i >= 0 for i in its) and its == sorted(its), "learning_rate_schedule",
-                    f"iterations must be >= 0 and non-decreasing, got {its}")
-            require(all(lr > 0 for _, lr in pts), "learning_rate_schedule", f"every lr must be > 0, got {list(pts)}")
+            require_schedule(self.learning_rate_schedule, "learning_rate_schedule", "lr")
         require(self.num_learning_epochs >= 1, "num_learning_epochs", "must be >= 1")
         require(self.gradient_length >= 1 and (self.num_learning_epochs * self.num_steps_per_env)
                 % self.gradient_length == 0, "gradient_length",

@@ -12,7 +12,7 @@ from pathlib import PurePosixPath
 from typing import Any, Literal
 
 from shared import policy_obs
-from shared.config import require, to_dict
+from shared.config import require, require_schedule, to_dict
 from shared.g1 import CONTROL_DT
 from shared.sim.config import EnvConfig, RewardConfig
 from stages.train.objectives import AmpConfig, PredictionConfig
@@ -111,12 +111,7 @@ class ModelConfig:
         require(self.init_noise_std > 0, "init_noise_std", "must be > 0")
         require(self.max_noise_std is None or self.max_noise_std > 0, "max_noise_std", "must be > 0")
         if self.noise_std_schedule is not None:  # the typed build has made it ((int, float), ...)
-            pts = self.noise_std_schedule
-            require(len(pts) >= 1, "noise_std_schedule", "expected at least one [iteration, std] point")
-            its = [i for i, _ in pts]
-            require(all(i >= 0 for i in its) and its == sorted(its), "noise_std_schedule",
-                    f"iterations must be >= 0 and non-decreasing, got {its}")
-            require(all(s > 0 for _, s in pts), "noise_std_schedule", f"every std must be > 0, got {list(pts)}")
+            require_schedule(self.noise_std_schedule, "noise_std_schedule", "std")
         require(all(h > 0 for h in self.critic_hidden_dims), "critic_hidden_dims", "must be positive")
 
 
